@@ -27,13 +27,13 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import sph  # noqa: E402
-from reference import forces  # noqa: E402
-from reference.density import summation_density  # noqa: E402
-from reference.forces import Fields  # noqa: E402
-from reference.kernels import KERNELS, make_kernel  # noqa: E402
-from reference.pairs import Pairs  # noqa: E402
-from sph.engines import make_engine  # noqa: E402
-from verification.case import Context, single_thread  # noqa: E402
+from sph.driver.engines import make_engine  # noqa: E402
+from sph.reference import forces  # noqa: E402
+from sph.reference.density import summation_density  # noqa: E402
+from sph.reference.forces import Fields  # noqa: E402
+from sph.reference.kernels import KERNELS, make_kernel  # noqa: E402
+from sph.reference.pairs import Pairs  # noqa: E402
+from sph.verification.case import Context, single_thread  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 IMAGES = ROOT / "docs" / "images"
@@ -94,7 +94,7 @@ def kernels_figure() -> None:
     axes = axes.ravel()
     titles = ("(a) regular lattice, m = rho0 dx^2: |rho/rho0 - 1| = |S0 - 1|",
               f"(b) jittered lattice ({jitter:g} dx): rms(rho/rho0 - 1)",
-              f"(c) jittered: rms error of -grad(p)/rho, p = P sin(2 pi x)")
+              "(c) jittered: rms error of -grad(p)/rho, p = P sin(2 pi x)")
     for ax, key, title in zip(axes, ("S0", "rho", "grad"), titles):
         for kernel in KERNELS:
             ax.semilogy(ratios, np.maximum(results[kernel][key], 1e-16), "o-", ms=3, label=kernel)
@@ -180,7 +180,7 @@ def c0_figure() -> None:
 
 def dt_figure() -> None:
     """The hydrostatic column at dx = 0.05 m (200 fluid particles) with a fixed dt = f x 0.25 h / c0
-    (the acoustic bound of sph/timestep.py at |v| = 0), symplectic Euler, to t = 0.5 s: max |v| over
+    (the acoustic bound of sph/core/timestep.py at |v| = 0), symplectic Euler, to t = 0.5 s: max |v| over
     the fluid, in units of sqrt(g H), until the run blows up (the watchdog: non-finite, |v| > c0, or rho > 2 rho0)."""
     factors = (0.5, 1.0, 2.0, 4.0, 6.0, 7.0, 8.0, 12.0, 16.0)
     t_end = 0.5
@@ -235,7 +235,7 @@ def formulations_figure() -> None:
     """The shipped 2-D hydrostatic column (Adami walls, 1 s) in both formulations: binned pressure
     against height, averaged over the second half, with rho0 g (H - y) and twice it
     (verification/cases/hydrostatic.py: settle and analyse)."""
-    from verification.cases.hydrostatic import analyse, settle
+    from sph.verification.cases.hydrostatic import analyse, settle
 
     fig, ax = plt.subplots(figsize=(6.5, 5.0))
     for formulation, marker in (("monaghan", "o"), ("lecture", "s")):
@@ -265,7 +265,7 @@ def case_figure(case: str, profile: str, name: str) -> None:
     """Run a verification case and keep its figure (and print its checks)."""
     import importlib
 
-    module = importlib.import_module(f"verification.cases.{case}")
+    module = importlib.import_module(f"sph.verification.cases.{case}")
     with tempfile.TemporaryDirectory() as tmp:
         ctx = Context(profile=profile, figures=Path(tmp), engine="fast")
         outcome = module.run(ctx)

@@ -41,7 +41,7 @@ def main() -> None:
     print(f"wrote {out}")
 
     # the surge front, measured as the verification case does (verification/cases/dam_break.py)
-    from verification.cases import dam_break
+    from sph.verification.cases import dam_break
     dx = scene.discretisation.dx
     g = float(np.linalg.norm(scene.effects.gravity.g))
     t, x = dam_break.front(result.snapshots, dx)

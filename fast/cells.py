@@ -2,7 +2,7 @@
 
 Cells are numbered row-major with x fastest, c = cx + nx (cy + ny cz), and particles are stored in
 that order (counting sort), so the three cells cx-1..cx+1 of one row are one contiguous index range:
-a particle's candidates are 3 ranges in 2-D and 9 in 3-D (DESIGN section 8). On a periodic axis
+a particle's candidates are 3 ranges in 2-D and 9 in 3-D (docs/architecture.md, the fast engine). On a periodic axis
 the row wraps, which splits a range in two; an axis too short for 3 cells is one cell.
 """
 
@@ -14,8 +14,7 @@ import numba
 import numpy as np
 from numba import prange
 
-from sph.engines import RunDiverged
-
+from sph.core.protocol import RunDiverged
 
 
 @dataclass

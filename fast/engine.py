@@ -1,4 +1,4 @@
-"""The fast engine: the reference's physics on cell lists, O(N), parallel (DESIGN sections 1, 4, 8).
+"""The fast engine: the reference's physics on cell lists, O(N), parallel (docs/architecture.md).
 
 Each force evaluation bins the particles into cells, sorts the state into cell order (the State
 keeps every particle's ``id``, so outputs are compared by id), then runs the specialised passes of
@@ -7,22 +7,20 @@ keeps every particle's ``id``, so outputs are compared by id), then runs the spe
 
 from __future__ import annotations
 
-import math
 from dataclasses import replace
 
 import numba
 import numpy as np
 from numba import prange
 
-from fast.cells import cell_of, counting_sort, make_grid
-from fast.integrate import INTEGRATORS
-from fast.kernels import CODES, NORMALISATION, support_q
-from fast.neighbours import build_list, max_displacement2, pair_distances2
-from fast.rates import VISCOSITY_CODES, Flags, compile_passes
-from sph.engines import Evaluation
-from sph.scene import Scene
-from sph.state import State
-
+from sph.core.protocol import Evaluation
+from sph.core.scene import Scene
+from sph.core.state import State
+from sph.fast.cells import cell_of, counting_sort, make_grid
+from sph.fast.integrate import INTEGRATORS
+from sph.fast.kernels import CODES, NORMALISATION, support_q
+from sph.fast.neighbours import build_list, max_displacement2, pair_distances2
+from sph.fast.rates import VISCOSITY_CODES, Flags, compile_passes
 
 SKIN = 0.15  # neighbour-list skin as a fraction of the kernel support
 

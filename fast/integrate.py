@@ -13,7 +13,7 @@ import numba
 import numpy as np
 from numba import prange
 
-from sph.state import State
+from sph.core.state import State
 
 
 @numba.njit(cache=True, parallel=True)

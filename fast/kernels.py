@@ -17,7 +17,7 @@ GAUSSIAN, CUBIC_SPLINE, WENDLAND_C2, WENDLAND_C4 = 0, 1, 2, 3
 CODES = {"gaussian": GAUSSIAN, "cubic_spline": CUBIC_SPLINE, "wendland_c2": WENDLAND_C2,
          "wendland_c4": WENDLAND_C4}
 
-# C_d: W = C_d / h^d * w(q)  (REFERENCES.md, kernel table)
+# C_d: W = C_d / h^d * w(q)  (docs/physics.md, Kernels)
 NORMALISATION = {
     GAUSSIAN: (1 / math.sqrt(math.pi), 1 / math.pi, 1 / math.pi**1.5),
     CUBIC_SPLINE: (2 / 3, 10 / (7 * math.pi), 1 / math.pi),

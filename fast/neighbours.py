@@ -3,7 +3,7 @@
 Built from the cell list (cells of edge >= support + skin) in two parallel passes (count, then
 fill) into CSR arrays: particle i's candidates are ``neighbours[offsets[i]:offsets[i+1]]``. The
 passes then test only those (~30 in 2-D instead of ~60 from 3 x 3 cells), and the list stays valid
-until some particle has moved more than skin/2 since it was built (DESIGN section 8).
+until some particle has moved more than skin/2 since it was built (docs/architecture.md, the fast engine).
 """
 
 from __future__ import annotations
@@ -14,8 +14,8 @@ import numba
 import numpy as np
 from numba import prange
 
-from fast.cells import n_pieces, neighbour_range
-from fast.rates import separation
+from sph.fast.cells import n_pieces, neighbour_range
+from sph.fast.rates import separation
 
 
 @lru_cache(maxsize=None)

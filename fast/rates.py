@@ -16,11 +16,10 @@ from functools import lru_cache
 from typing import NamedTuple
 
 import numba
-import numpy as np
 from numba import prange
 
-from fast.cells import cell_index, n_pieces, neighbour_range
-from fast.kernels import shape
+from sph.fast.cells import cell_index, n_pieces, neighbour_range
+from sph.fast.kernels import shape
 
 # fastmath in the density and force loops: fused multiply-add, reciprocals, and the promise of
 # finite inputs (the run driver checks finiteness outside these loops). No "reassoc": the sums keep

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from reference.pairs import Pairs
+from sph.reference.pairs import Pairs
 
 
 def summation_density(pairs: Pairs, m: np.ndarray) -> np.ndarray:

@@ -2,7 +2,7 @@
 
 ``evaluate`` runs steps 1-3 (density, pressure, force terms), ``step`` adds 4-5 through the
 scene's integrator, ``interpolate`` is step 6. The force terms are a list assembled from the
-scene's effects, so an effect the scene does not name is never computed (DESIGN section 4).
+scene's effects, so an effect the scene does not name is never computed (docs/architecture.md, effects).
 """
 
 from __future__ import annotations
@@ -12,18 +12,18 @@ from typing import Callable
 
 import numpy as np
 
-from reference import forces
-from reference.density import summation_density
-from reference.eos import tait_density, tait_pressure
-from reference.forces import Fields
-from reference.integrate import INTEGRATORS
-from reference.interpolate import interpolate
-from reference.kernels import make_kernel
-from reference.pairs import Pairs
-from reference.walls import adami_walls
-from sph.engines import Evaluation
-from sph.scene import Scene
-from sph.state import State
+from sph.core.protocol import Evaluation
+from sph.core.scene import Scene
+from sph.core.state import State
+from sph.reference import forces
+from sph.reference.density import summation_density
+from sph.reference.eos import tait_density, tait_pressure
+from sph.reference.forces import Fields
+from sph.reference.integrate import INTEGRATORS
+from sph.reference.interpolate import interpolate
+from sph.reference.kernels import make_kernel
+from sph.reference.pairs import Pairs
+from sph.reference.walls import adami_walls
 
 Term = Callable[[Pairs, Fields], np.ndarray]
 

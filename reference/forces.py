@@ -1,7 +1,7 @@
 """Lecture step 3: the force terms, one function each, returned as accelerations dv_i/dt.
 
 The lecture writes f_i as a sum of force *densities* (N/m^3) and then divides by m_i; the
-dimensionally consistent acceleration is a_i = f_i / rho_i (DESIGN slip 1). Terms of the
+dimensionally consistent acceleration is a_i = f_i / rho_i (slip 1, docs/physics.md). Terms of the
 ``lecture`` formulation therefore build f_i exactly as step 3 writes it and divide by rho_i.
 Notation: V_j = m_j / rho_j, gradW_ij = grad_i W(|x_i - x_j|), lapW_ij its d-dimensional Laplacian.
 """
@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from reference.pairs import Pairs
+from sph.reference.pairs import Pairs
 
 
 class Fields:
@@ -70,7 +70,7 @@ def viscosity_laplacian_symmetric(pairs: Pairs, f: Fields, mu: float) -> np.ndar
 
     The lecture's mu/2 (v_j V_j - v_i V_i) conserves momentum only for equal volumes; here the pair
     force m_i a_i = mu V_i V_j (v_j - v_i) lapW_ij is antisymmetric for any masses, as the
-    formulation promises (DESIGN section 3). On a lattice it tends to mu lap(v)/rho, not half of it.
+    formulation promises (docs/physics.md). On a lattice it tends to mu lap(v)/rho, not half of it.
     """
     i, j = pairs.i, pairs.j
     coefficient = mu * f.V[j] * pairs.lapW / f.rho[i]

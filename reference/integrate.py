@@ -10,7 +10,7 @@ from typing import Callable
 
 import numpy as np
 
-from sph.state import State
+from sph.core.state import State
 
 Acceleration = Callable[[State], np.ndarray]
 Wrap = Callable[[np.ndarray], np.ndarray]

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from reference.kernels import Kernel
-from reference.pairs import minimum_image
+from sph.reference.kernels import Kernel
+from sph.reference.pairs import minimum_image
 
 CHUNK_BYTES = 256 * 2**20
 

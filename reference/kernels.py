@@ -9,11 +9,11 @@ dimensionless shape function of q = r/h:
     W''(r)   = C_d / h^(d+2) * w''(q)
 
 so that sigma_d = C_d / h^d is the usual normalisation constant
-(`/work/shared/REFERENCES.md`, kernel table).  Each shape function returns
+(docs/physics.md, Kernels).  Each shape function returns
 w, w'/q and w'' in closed form; w'/q is written without dividing by q, so
 gradW = (W'/r) dx is finite at r = 0.
 
-Two of the lecture's slips are corrected here (DESIGN.md section 3):
+Two of the lecture's slips are corrected here (docs/physics.md, the lecture's slips):
 
 * slip 2: the lecture's Gaussian exp(-r^2/sigma^2) is not normalised; we use
   W = exp(-q^2) / (pi^(d/2) h^d), truncated at q_max (default 3).
@@ -89,7 +89,7 @@ def _wendland_c4(q: np.ndarray, dim: int) -> _Shapes:
     )
 
 
-# name -> (shape function, {d: C_d}), with sigma_d = C_d / h^d (REFERENCES.md).
+# name -> (shape function, {d: C_d}), with sigma_d = C_d / h^d (docs/physics.md).
 _TABLE: dict[str, tuple[Callable[[np.ndarray, int], _Shapes], dict[int, float]]] = {
     "gaussian": (_gaussian, {1: np.pi**-0.5, 2: 1.0 / np.pi, 3: np.pi**-1.5}),
     "cubic_spline": (_cubic_spline, {1: 2.0 / 3.0, 2: 10.0 / (7.0 * np.pi), 3: 1.0 / np.pi}),
@@ -190,7 +190,7 @@ class Kernel:
         1 for the compact kernels.  The Gaussian is *not* renormalised on its
         truncated support: inside it W is the normalised Gaussian of slip 2
         whatever q_max is, and the truncation error stays visible (it is part
-        of the cost study, DESIGN.md section 3) instead of being hidden in a
+        of the cost study, docs/physics.md, the lecture's slips) instead of being hidden in a
         q_max-dependent constant.  Its mass is P(d/2, q_max^2) =
         1 - Q(d/2, q_max^2), Q the regularised upper incomplete gamma
         function; the loss Q(d/2, 9) at q_max = 3 is 2.2e-5 (1-D),

@@ -11,7 +11,7 @@ from functools import cached_property
 
 import numpy as np
 
-from reference.kernels import Kernel
+from sph.reference.kernels import Kernel
 
 CHUNK_BYTES = 256 * 2**20  # working memory of one chunk of the all-pairs distance matrix
 
@@ -70,7 +70,7 @@ class Pairs:
 
     @cached_property
     def lapW(self) -> np.ndarray:
-        """Laplacian of W in d dimensions: W'' + (d - 1) W'/r (DESIGN slip 3)."""
+        """Laplacian of W in d dimensions: W'' + (d - 1) W'/r (slip 3, docs/physics.md)."""
         return self.kernel.lapW(self.r)
 
     def sum_j(self, values: np.ndarray) -> np.ndarray:

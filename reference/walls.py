@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from reference.pairs import Pairs
+from sph.reference.pairs import Pairs
 
 
 def adami_walls(pairs: Pairs, is_wall: np.ndarray, rho: np.ndarray, p: np.ndarray,

@@ -6,28 +6,24 @@ import argparse
 import os
 import sys
 
-from sph.engines import ENGINES, RunDiverged, RunInterrupted
-from sph.schema import SceneError
+from sph.core.protocol import RunDiverged, RunInterrupted
+from sph.core.scene import load_scene, parse_overrides
+from sph.core.schema import SceneError
+from sph.driver.engines import ENGINES
+from sph.driver.run import resume, simulate
+from sph.explain import add_parser as add_explain_parser
+from sph.verification.bench import SIZES, bench
+from sph.verification.converge import add_parser as add_converge_parser
+from sph.verification.cost import add_parser as add_cost_parser
+from sph.verification.crosscheck import RTOL_EVALUATION, RTOL_POSITIONS, crosscheck
+from sph.verification.verify import verify
 
 EXIT_BAD_INPUT = 2
 EXIT_DIVERGED = 3
 EXIT_INTERRUPTED = 130  # as the shell reports a Ctrl-C
 
 
-def _overrides(pairs: list[str]) -> dict[str, str]:
-    out = {}
-    for item in pairs:
-        key, sep, value = item.partition("=")
-        if not sep or not key:
-            raise SceneError("--set", f"expected KEY=VALUE (e.g. discretisation.dx=0.01), got {item!r}")
-        out[key.strip()] = value.strip()
-    return out
-
-
 def cmd_run(args: argparse.Namespace) -> int:
-    from sph.run import resume, simulate
-    from sph.scene import load_scene
-
     if args.resume is not None:
         if args.scene is not None or args.set or args.allow_unstable_dt:
             raise SceneError("--resume", "continues a run as it was: give only the run folder "
@@ -36,7 +32,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     else:
         if args.scene is None:
             raise SceneError("", "give a scene file, or --resume RUN_DIR")
-        overrides = _overrides(args.set)
+        overrides = parse_overrides(args.set)
         if args.t_end is not None:  # validated like the file, and reported as the t_end used
             overrides["scene.t_end"] = repr(args.t_end)
         if args.allow_unstable_dt:
@@ -54,8 +50,6 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    from verification.bench import SIZES, bench
-
     sizes = tuple(args.sizes) if args.sizes else SIZES[args.dim]
     if any(n < 100 for n in sizes):
         raise ValueError("--sizes: each size must be at least 100 particles")
@@ -65,13 +59,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def cmd_crosscheck(args: argparse.Namespace) -> int:
-    from sph.scene import load_scene
-    from verification.crosscheck import RTOL_EVALUATION, RTOL_POSITIONS, crosscheck
-
     failed = 0
     for path in args.scenes:
         args.scene = path
-        r = crosscheck(load_scene(path, _overrides(args.set)), steps=args.steps)
+        r = crosscheck(load_scene(path, parse_overrides(args.set)), steps=args.steps)
         failed += not r.passed
         print(f"{'PASS' if r.passed else 'FAIL'} {path}: N = {r.particles}; evaluation rho {r.rho:.1e}, "
               f"p {r.p:.1e}, a {r.a:.1e} (bound {RTOL_EVALUATION:g}); positions after {r.steps} steps "
@@ -80,8 +71,6 @@ def cmd_crosscheck(args: argparse.Namespace) -> int:
 
 
 def cmd_verify(args: argparse.Namespace) -> int:
-    from verification.verify import verify
-
     profile = "quick" if args.quick else "full" if args.full else "default"
     status, _ = verify(profile, tuple(args.case) if args.case else None, out=args.out,
                        update_baselines=args.update_baselines)
@@ -132,9 +121,6 @@ def parser() -> argparse.ArgumentParser:
     cross.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     cross.set_defaults(func=cmd_crosscheck)
 
-    from sph.explain import add_parser as add_explain_parser
-    from verification.converge import add_parser as add_converge_parser
-    from verification.cost import add_parser as add_cost_parser
     add_explain_parser(sub)
     add_converge_parser(sub)
     add_cost_parser(sub)

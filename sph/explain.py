@@ -22,13 +22,15 @@ from pathlib import Path
 
 import numpy as np
 
-from reference.engine import ReferenceEngine
-from reference.eos import tait_pressure
-from reference.forces import Fields
-from reference.pairs import Pairs
-from sph.engines import RunDiverged
-from sph.scene import Scene, load_scene
-from sph.state import State, make_state
+from sph.core.protocol import RunDiverged
+from sph.core.scene import Scene, load_scene, parse_overrides
+from sph.core.state import State, make_state
+from sph.core.timestep import check_fixed_dt
+from sph.driver.run import time_step
+from sph.reference.engine import ReferenceEngine
+from sph.reference.eos import tait_pressure
+from sph.reference.forces import Fields
+from sph.reference.pairs import Pairs
 
 DEFAULT_PARTICLES = 200
 # factors on the scene's dx tried when shrinking (or growing) a scene to about N fluid particles
@@ -40,7 +42,7 @@ TOLERANCE = 1e-10
 # ---- shrinking a scene ---------------------------------------------------------------------------
 
 def _fluid_count(scene: Scene, dx: float) -> int:
-    """Fluid particles the scene's lattice blocks hold at spacing dx (as sph.state.lattice lays them)."""
+    """Fluid particles the scene's lattice blocks hold at spacing dx (as sph.core.state.lattice lays them)."""
     return sum(math.prod(max(1, int(round((hi - lo) / dx))) for lo, hi in zip(b.lower, b.upper))
                for b in scene.fluid.block)
 
@@ -133,7 +135,8 @@ def _evaluate_keeping_inputs(engine: ReferenceEngine, state: State):
 def _where(term) -> str:
     """'reference/forces.py: pressure_lecture' for a term function (or a partial of one)."""
     func = term.func if isinstance(term, partial) else term
-    return f"{func.__module__.replace('.', '/')}.py: {func.__name__}"
+    folder = func.__module__.removeprefix("sph.")  # sph.reference is the checkout's reference/ folder
+    return f"{folder.replace('.', '/')}.py: {func.__name__}"
 
 
 def _formula(term) -> str:
@@ -309,8 +312,6 @@ def _checks(e: Explanation, ev, pair_terms: dict) -> dict[str, float]:
 def explain(path: str | Path, particles: int = DEFAULT_PARTICLES, step: int = 0, particle: int | None = None,
             overrides: dict[str, str] | None = None) -> Explanation:
     """Run the shrunk scene ``step`` steps on the reference engine and take the next step apart."""
-    from sph.run import time_step
-    from sph.timestep import check_fixed_dt
 
     if step < 0:
         raise ValueError(f"--step must be >= 0, got {step}")
@@ -394,12 +395,12 @@ def render(e: Explanation) -> str:
     add(f"  units: SI; in {d}-D masses are {mass_unit}" + (" (per unit depth), densities kg/m^3 as in the scene"
                                                          if d < 3 else ", densities kg/m^3"))
     add(f"  state after {e.step} steps: t = {e.t:.6g} s; this step dt = {e.dt:.6g} s"
-        + (" (auto: cfl x the stability bound, sph/timestep.py: stable_dt)" if isinstance(s.time.dt, str) else ""))
+        + (" (auto: cfl x the stability bound, sph/core/timestep.py: stable_dt)" if isinstance(s.time.dt, str) else ""))
     add(f"  particle i = id {e.id}: x_i = {_vec(e.x, 10)} m, v_i = {_vec(e.v)} m/s, m_i = {e.m:.6g} {mass_unit}")
     add("")
 
-    add(f"Step 1  density  rho_i = sum_j m_j W(|x_i - x_j|), self term included   "
-        f"[reference/density.py: summation_density]")
+    add("Step 1  density  rho_i = sum_j m_j W(|x_i - x_j|), self term included   "
+        "[reference/density.py: summation_density]")
     add(f"  {len(e.neighbours)} neighbours within the support {disc.support:.6g} m "
         f"(reference/pairs.py: Pairs), nearest first:")
     add(f"  {'j':>6} {'kind':5} {'r_ij [m]':>11} {'q=r/h':>7} {'W_ij [1/m^' + str(d) + ']':>14} "
@@ -483,10 +484,8 @@ def render(e: Explanation) -> str:
 
 def cmd_explain(args: argparse.Namespace) -> int:
     """``sph explain SCENE [--particles N] [--step K] [--particle ID] [--set KEY=VALUE ...]``."""
-    from sph.cli import _overrides
-
     e = explain(args.scene, particles=args.particles, step=args.step, particle=args.particle,
-                overrides=_overrides(args.set))
+                overrides=parse_overrides(args.set))
     print(render(e))
     return 0 if e.passed else 1
 

@@ -6,7 +6,6 @@ import json
 import math
 from pathlib import Path
 
-
 # A tiny 2-D column: fluid block 10 x 6 at dx = 0.1 in a container open at the top.
 TINY = {
     "scene": {"name": "tiny", "dimension": 2, "t_end": 0.002},

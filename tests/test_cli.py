@@ -1,4 +1,4 @@
-"""The ``sph run`` command and the Python API end to end, on a tiny 2-D scene (DESIGN sections 5-6).
+"""The ``sph run`` command and the Python API end to end, on a tiny 2-D scene (docs/architecture.md).
 
 Bad input: exit status 2, one line on stderr "sph: error: ..." naming the scene file and the TOML
 path, no traceback, nothing written. Good input: a complete run folder of its own. Every run
@@ -17,9 +17,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scene_files import TINY, toml_value, write_scene  # noqa: F401
 
 import sph
-from scene_files import TINY, toml_value, write_scene  # noqa: F401
 from sph.cli import main
 
 # The shared tiny column (tests/scene_files.py: 10 x 6 fluid particles, dx = 0.1, 168 in all), stepped at a fixed dt.

@@ -8,10 +8,11 @@ import json
 import numpy as np
 import pytest
 
-from verification import converge as cv
-from verification import study
-from verification.case import Context
-from verification.cases import integrator_order, kernel_convergence as kc
+from sph.verification import converge as cv
+from sph.verification import study
+from sph.verification.case import Context
+from sph.verification.cases import integrator_order
+from sph.verification.cases import kernel_convergence as kc
 
 
 def _parser() -> argparse.ArgumentParser:

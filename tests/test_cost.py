@@ -10,8 +10,8 @@ import sys
 
 import pytest
 
-from verification import cost as co
-from verification import study
+from sph.verification import cost as co
+from sph.verification import study
 
 # one real point: the 2-D column at dx = 0.05 (416 particles, ~0.3 s a run)
 TINY = dict(resolutions=[0.05], kernels=["wendland_c2"], h_over_dx=[1.3], integrators=["symplectic_euler", "leapfrog"],

@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from sph.core.schema import SceneError
 from sph.explain import add_parser, explain, shrink
-from sph.schema import SceneError
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENES = sorted((ROOT / "scenes").glob("*.toml"))

@@ -14,8 +14,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import sph
-from fast.cells import cell_of, counting_sort, make_grid, n_pieces, neighbour_range
-from verification.crosscheck import RTOL_EVALUATION, RTOL_POSITIONS, crosscheck
+from sph.core.protocol import RunDiverged
+from sph.driver.engines import make_engine
+from sph.fast.cells import cell_of, counting_sort, make_grid, n_pieces, neighbour_range
+from sph.verification.crosscheck import RTOL_EVALUATION, RTOL_POSITIONS, crosscheck
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENES = sorted((ROOT / "scenes").glob("*.toml"))
@@ -117,9 +119,9 @@ def test_no_viscosity_equals_reference_without_it_and_mu_zero():
     zero["effects"]["viscosity"]["mu"] = 0.0
     s_without, s_zero = sph.parse_scene(without), sph.parse_scene(zero)
     state = _random_state(s_without, 0.3, 0.2, 0.5, seed=3)
-    fast_without = sph.engines.make_engine("fast", s_without).evaluate(state)
-    ref_without = sph.engines.make_engine("reference", s_without).evaluate(state)
-    fast_zero = sph.engines.make_engine("fast", s_zero).evaluate(state)
+    fast_without = make_engine("fast", s_without).evaluate(state)
+    ref_without = make_engine("reference", s_without).evaluate(state)
+    fast_zero = make_engine("fast", s_zero).evaluate(state)
     scale = np.abs(ref_without.a).max()
     assert np.abs(fast_without.a - ref_without.a).max() <= 1e-10 * scale
     assert np.abs(fast_without.a - fast_zero.a).max() <= 1e-12 * scale
@@ -160,7 +162,7 @@ def test_cell_list_finds_exactly_the_brute_force_pairs(seed, n, dim, periodic):
 
 
 def test_fast_imports_no_physics_from_reference():
-    """DESIGN section 1: the engines share only the scene, the state and the constants."""
+    """docs/architecture.md, the two engines: the engines share only the scene, the state and the constants."""
     for path in (ROOT / "fast").glob("*.py"):
         tree = ast.parse(path.read_text())
         for node in ast.walk(tree):
@@ -192,8 +194,8 @@ def test_step6_interpolation_matches_the_reference(shepard, config):
     lo, hi = np.array(scene.domain.lower), np.array(scene.domain.upper)
     axes = [np.linspace(lo[a], hi[a], 17) for a in range(scene.dim)]
     points = np.stack([c.ravel() for c in np.meshgrid(*axes, indexing="ij")], axis=1)
-    ref = sph.engines.make_engine("reference", scene).interpolate(state, points, shepard)
-    fast = sph.engines.make_engine("fast", scene).interpolate(state, points, shepard)
+    ref = make_engine("reference", scene).interpolate(state, points, shepard)
+    fast = make_engine("fast", scene).interpolate(state, points, shepard)
     for name in ("velocity", "density", "pressure", "shepard"):
         scale = max(np.abs(ref[name]).max(), 1e-300)
         assert np.abs(ref[name] - fast[name]).max() <= 1e-10 * scale, name
@@ -205,5 +207,5 @@ def test_particles_flung_apart_keep_the_cell_grid_small():
     x = np.array([[0.0, 0.0], [1e9, 0.0], [1e9 + 0.01, 0.0]])
     grid = make_grid(x, 0.1, (False, False), np.zeros(2), np.ones(2))
     assert grid.cells <= 64 and np.all(grid.edge[:2] >= 0.1)
-    with pytest.raises(sph.engines.RunDiverged):
+    with pytest.raises(RunDiverged):
         make_grid(np.array([[0.0, np.nan]]), 0.1, (False, False), np.zeros(2), np.ones(2))

@@ -68,7 +68,8 @@ def test_every_cited_function_exists():
     assert len(cited) >= 15
     for file, name in cited:
         assert (ROOT / file).is_file(), file
-        obj = importlib.import_module(file[:-3].replace("/", "."))
+        module = file[:-3].replace("/", ".")
+        obj = importlib.import_module(module if module.startswith("sph.") else "sph." + module)
         for part in name.split("."):
             assert hasattr(obj, part), f"{file} has no {name}"
             obj = getattr(obj, part)

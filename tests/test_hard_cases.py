@@ -14,15 +14,15 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from verification.case import Context
-from verification.cases.random_scenes import run_scene
+from sph.verification.case import Context
+from sph.verification.cases.random_scenes import run_scene
 
 HARD = ("dam_break", "stiff_eos", "coincident", "negative_pressure", "long_hydrostatic", "droplet_impact")
 
 
 @pytest.mark.parametrize("name", HARD)
 def test_hard_case_passes_at_quick_size(name: str, tmp_path: Path) -> None:
-    outcome = importlib.import_module(f"verification.cases.{name}").run(Context("quick", tmp_path))
+    outcome = importlib.import_module(f"sph.verification.cases.{name}").run(Context("quick", tmp_path))
     failed = [f"{c.metric} = {c.value:.4g} (bound {c.sense} {c.bound:.4g}): {c.note}"
               for c in outcome.checks if not c.passed]
     assert not failed, failed

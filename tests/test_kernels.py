@@ -1,4 +1,4 @@
-"""Tests of reference/kernels.py against theory (REFERENCES.md, DESIGN.md section 3).
+"""Tests of reference/kernels.py against theory (docs/physics.md: Kernels, The lecture's slips).
 
 Every assertion compares with a closed form, an identity of theory, or a
 truncation-error bound stated next to it; none takes the module's own output
@@ -25,7 +25,7 @@ from hypothesis.extra.numpy import arrays
 from scipy.integrate import quad
 from scipy.special import erfc
 
-from reference.kernels import KERNELS, Kernel, make_kernel
+from sph.reference.kernels import KERNELS, Kernel, make_kernel
 
 DIMS = (1, 2, 3)
 H = 0.37  # a smoothing length != 1, so that every power of h is exercised
@@ -70,7 +70,7 @@ def test_compact_kernels_integrate_to_one(name, d):
 
 
 # Fraction of the Gaussian's mass beyond q = 3, Q(d/2, 9), in closed form
-# (erfc and exp, independent of scipy's gammaincc) and as quoted in REFERENCES.md.
+# (erfc and exp, independent of scipy's gammaincc) and as quoted in docs/physics.md.
 GAUSS_LOSS = {
     1: (erfc(3.0), "2.2e-05"),
     2: (math.exp(-9.0), "1.2e-04"),
@@ -310,7 +310,7 @@ def test_compact_lattice_sums_within_envelope(name, d, h_over_dx):
     # transform at 2 pi k / dx. The cubic spline and Wendland C2 contain an |x|^3 term at the origin,
     # so their transforms decay as (kappa h)^-(d+3) (Wendland C4: faster, -(d+5)); the transform
     # oscillates, so the error is not monotone in h/dx (e.g. the 1-D cubic spline is exact at h/dx = 1
-    # and 2), but its envelope falls as (dx/h)^(d+3). Bound: 2 % at h/dx = 1.5 (REFERENCES.md: Wendland
+    # and 2), but its envelope falls as (dx/h)^(d+3). Bound: 2 % at h/dx = 1.5 (docs/physics.md: Wendland
     # C2 needs h/dx >= ~1.5 for 1 % on S0; S1, a derivative identity, carries about twice the error)
     # scaled by that envelope, 0.02 (1.5 dx/h)^(d+3).
     # Measured worst cases: 62-65 % of the bound (1-D Wendland C2 S1 at 1.5 and 2.0, 1-D cubic spline

@@ -2,7 +2,7 @@
 
 Every bound below says where it comes from: round-off, a closed form, or a *lattice error*, i.e.
 the amount by which a kernel sum over a regular lattice misses its continuous value
-(REFERENCES.md, "Lattice identities"). Lattice errors are computed here independently, as plain
+(docs/physics.md, "Kernels", lattice sums). Lattice errors are computed here independently, as plain
 sums of the (separately tested) kernel over lattice offsets, never read back from the engine.
 
 Systems are tiny (at most a few hundred particles), 2-D, Wendland C2 at h/dx = 1.3 unless said.
@@ -10,19 +10,18 @@ Systems are tiny (at most a few hundred particles), 2-D, Wendland C2 at h/dx = 1
 
 from __future__ import annotations
 
-
 import numpy as np
 import pytest
 
 import sph
-from reference import forces
-from reference.density import summation_density
-from reference.engine import ReferenceEngine, TooManyParticles
-from reference.forces import Fields
-from reference.interpolate import interpolate
-from reference.kernels import make_kernel
-from reference.pairs import Pairs
-from reference.walls import adami_walls
+from sph.reference import forces
+from sph.reference.density import summation_density
+from sph.reference.engine import ReferenceEngine, TooManyParticles
+from sph.reference.forces import Fields
+from sph.reference.interpolate import interpolate
+from sph.reference.kernels import make_kernel
+from sph.reference.pairs import Pairs
+from sph.reference.walls import adami_walls
 
 RHO0 = 1000.0
 DX = 0.1
@@ -100,7 +99,7 @@ def interior(x: np.ndarray, axes=(0, 1), margin: float | None = None) -> np.ndar
 def test_lattice_density_is_rho0_times_the_kernel_lattice_sum():
     kernel = wendland()
     s0 = lattice_sum_S0(kernel)
-    # REFERENCES.md quotes the 2-D Wendland C2 lattice sum at h/dx = 1.3 as 1.0105 (4 digits).
+    # docs/physics.md quotes the 2-D Wendland C2 lattice sum at h/dx = 1.3 as 1.0105 (4 digits).
     assert abs(s0 - 1.0105) < 1e-4
     scene, state = scene_and_state(mass="volume")
     rho = ReferenceEngine(scene).evaluate(state).rho
@@ -569,7 +568,7 @@ def test_adami_walls_without_a_pressure_effect_keep_p_zero():
 
 
 def tait_hydrostatic(scene, depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Exact Tait column (REFERENCES.md): (1 + p/k)^(1-1/gamma) = 1 + (1-1/gamma) rho0 g (H-y)/k.
+    """Exact Tait column (docs/physics.md): (1 + p/k)^(1-1/gamma) = 1 + (1-1/gamma) rho0 g (H-y)/k.
 
     Returns (p, rho) at the given depths H - y, rho = rho0 (1 + p/k)^(1/gamma)."""
     k, gamma = scene.k, scene.effects.pressure.gamma

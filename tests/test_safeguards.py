@@ -18,15 +18,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-import sph.output
-import sph.run
 from scene_files import TINY, write_scene
-from sph.checkpoint import CHECKPOINT, load_checkpoint
+
+import sph.driver.output
+import sph.driver.run
 from sph.cli import main
-from sph.engines import RunDiverged, RunInterrupted
-from sph.run import resume, simulate
-from sph.scene import parse_scene
+from sph.core.protocol import RunDiverged, RunInterrupted
+from sph.core.scene import parse_scene
+from sph.driver.checkpoint import CHECKPOINT, load_checkpoint
+from sph.driver.run import resume, simulate
 
 # A small dam break: the 5 x 6 block of the tiny column released against the right wall, so particles
 # move, the neighbour list is rebuilt and the auto dt changes from step to step.
@@ -48,7 +48,7 @@ def scene(**changes):
 
 def interrupt_at(monkeypatch, step: int, how: str = "signal") -> None:
     """Make the run driver receive SIGTERM (or crash hard) right after the given step."""
-    original = sph.run.Run.take_step
+    original = sph.driver.run.Run.take_step
 
     def take_step(self, dt, t_end):
         original(self, dt, t_end)
@@ -58,7 +58,7 @@ def interrupt_at(monkeypatch, step: int, how: str = "signal") -> None:
             else:
                 raise SystemExit("simulated crash (power cut): no checkpoint on the way out")
 
-    monkeypatch.setattr(sph.run.Run, "take_step", take_step)
+    monkeypatch.setattr(sph.driver.run.Run, "take_step", take_step)
 
 
 def by_id(state):
@@ -165,7 +165,7 @@ def test_low_c0_is_diagnosed(tmp_path: Path) -> None:
 
 
 def test_no_room_on_the_disk_is_refused_before_the_run(tmp_path: Path, monkeypatch, capsys) -> None:
-    monkeypatch.setattr(sph.output.shutil, "disk_usage", lambda p: shutil._ntuple_diskusage(10**9, 10**9, 1000))
+    monkeypatch.setattr(sph.driver.output.shutil, "disk_usage", lambda p: shutil._ntuple_diskusage(10**9, 10**9, 1000))
     path = write_scene(tmp_path, BREAK)
     out = tmp_path / "out"
     assert main(["run", str(path), "--out", str(out), "--quiet"]) == 1
@@ -176,14 +176,14 @@ def test_no_room_on_the_disk_is_refused_before_the_run(tmp_path: Path, monkeypat
 
 def test_a_full_disk_during_the_run_stops_it_with_the_checkpoint_intact(tmp_path: Path, monkeypatch) -> None:
     s = scene(**{"output.checkpoint_every": 20})
-    original = sph.run.write_npz
+    original = sph.driver.run.write_npz
 
     def write_npz(path, **arrays):
         if Path(path).parent.name == "snapshots" and int(arrays["step"]) >= 60:
             raise OSError(errno.ENOSPC, "No space left on device", str(path))
         original(path, **arrays)
 
-    monkeypatch.setattr(sph.run, "write_npz", write_npz)
+    monkeypatch.setattr(sph.driver.run, "write_npz", write_npz)
     with pytest.raises(OSError, match=r"failed at step 60 .*last checkpoint \(step 40\) is intact"):
         simulate(s, engine="fast", out=tmp_path / "b")
     monkeypatch.undo()
@@ -227,8 +227,8 @@ def test_ctrl_c_on_the_command_line_checkpoints_and_resumes(tmp_path: Path) -> N
 def test_watchdog_bounds_one_particle_at_a_time() -> None:
     """check_state trips on exactly what it promises: NaN anywhere, |v| above c0 (the norm, not a
     component), rho above 2 rho0 over the fluid; it names the worst particle by id."""
-    from sph.state import make_state
-    from sph.watchdog import DENSITY_LIMIT, SPEED_LIMIT, check_state
+    from sph.core.state import make_state
+    from sph.driver.watchdog import DENSITY_LIMIT, SPEED_LIMIT, check_state
 
     s = scene()
     state = make_state(s)
@@ -268,28 +268,28 @@ def test_a_signal_in_the_last_step_just_finishes(tmp_path: Path, monkeypatch) ->
 
 
 def test_a_second_ctrl_c_stops_at_once_and_names_the_checkpoint(tmp_path: Path, monkeypatch) -> None:
-    original = sph.run.Run.take_step
+    original = sph.driver.run.Run.take_step
 
     def take_step(self, dt, t_end):
         if self.state.step == 45:
             raise KeyboardInterrupt  # what the handler raises on a second SIGINT
         original(self, dt, t_end)
 
-    monkeypatch.setattr(sph.run.Run, "take_step", take_step)
+    monkeypatch.setattr(sph.driver.run.Run, "take_step", take_step)
     with pytest.raises(RunInterrupted, match=r"second Ctrl-C in step 46; the last checkpoint \(step 40\)"):
         simulate(scene(**{"output.checkpoint_every": 20}), engine="fast", out=tmp_path)
 
 
 def test_a_divergence_keeps_its_diagnosis_when_the_report_cannot_be_written(tmp_path: Path, monkeypatch) -> None:
     s = scene(**{"time.dt": 0.02, "time.allow_unstable_dt": True, "scene.t_end": 1.0})
-    original = sph.run.write_npz
+    original = sph.driver.run.write_npz
 
     def write_npz(path, **arrays):
         if Path(path).name == "diverged.npz":
             raise OSError(errno.ENOSPC, "No space left on device", str(path))
         original(path, **arrays)
 
-    monkeypatch.setattr(sph.run, "write_npz", write_npz)
+    monkeypatch.setattr(sph.driver.run, "write_npz", write_npz)
     with pytest.raises(RunDiverged, match="dt too large.*Writing the last good state and report failed"):
         simulate(s, engine="fast", out=tmp_path)
 

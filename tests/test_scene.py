@@ -1,4 +1,4 @@
-"""Scene validation (DESIGN section 5): every bad input gets a SceneError naming the TOML path.
+"""Scene validation (docs/architecture.md): every bad input gets a SceneError naming the TOML path.
 
 The scenes here are tiny (2-D, dx = 0.1, about 170 particles) and are built in memory or written
 into pytest's tmp_path; nothing runs an engine except through make_state's geometry checks.
@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import json
 import math
 import string
 from pathlib import Path
@@ -17,12 +16,13 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
+from scene_files import TINY, toml_value, write_scene  # noqa: F401
 
 import sph
-from scene_files import TINY, toml_value, write_scene  # noqa: F401
-from sph.scene import Scene, load_scene, parse_scene
-from sph.schema import SceneError, edit_distance
-from sph.state import make_state
+import sph.core.scene
+from sph.core.scene import Scene, load_scene, parse_scene
+from sph.core.schema import SceneError, edit_distance
+from sph.core.state import make_state
 
 SCENES = sorted((Path(__file__).resolve().parent.parent / "scenes").glob("*.toml"))
 HYPOTHESIS = settings(max_examples=60, deadline=None, database=None,
@@ -134,13 +134,13 @@ def test_full_scene_is_valid_and_covers_every_key() -> None:
             if f.metadata.get("internal"):
                 continue
             assert f.name in table, f"FULL lacks {path}{f.name}"
-    for section, cls in [("", Scene), ("scene.", sph.scene.SceneInfo), ("time.", sph.scene.Time),
-                         ("domain.", sph.scene.Domain), ("output.", sph.scene.Output)]:
+    for section, cls in [("", Scene), ("scene.", sph.core.scene.SceneInfo), ("time.", sph.core.scene.Time),
+                         ("domain.", sph.core.scene.Domain), ("output.", sph.core.scene.Output)]:
         keys(cls, FULL[section[:-1]] if section else FULL, section)
-    keys(sph.scene.Discretisation, FULL["discretisation"], "discretisation.")
-    keys(sph.scene.Block, FULL["fluid"]["block"][0], "fluid.block[0].")
-    keys(sph.scene.Container, FULL["walls"]["container"], "walls.container.")
-    keys(sph.scene.Grid, FULL["output"]["grid"], "output.grid.")
+    keys(sph.core.scene.Discretisation, FULL["discretisation"], "discretisation.")
+    keys(sph.core.scene.Block, FULL["fluid"]["block"][0], "fluid.block[0].")
+    keys(sph.core.scene.Container, FULL["walls"]["container"], "walls.container.")
+    keys(sph.core.scene.Grid, FULL["output"]["grid"], "output.grid.")
 
 
 # ---- unknown and misspelt keys ----------------------------------------------------------------

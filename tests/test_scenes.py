@@ -14,7 +14,7 @@ SCENES = Path(__file__).resolve().parent.parent / "scenes"
 def test_hydrostatic_column_settles_to_rho0_g_H():
     """The foundation's done-criterion: after settling, the bottom pressure (interior linear fit,
     averaged over the second half of the run) is within 5 % of rho0 g H, and so is the slope
-    dp/dy against rho0 g (exact Tait solution, p << k: p = rho0 g (H - y), REFERENCES.md)."""
+    dp/dy against rho0 g (exact Tait solution, p << k: p = rho0 g (H - y), docs/physics.md)."""
     result = sph.simulate(sph.load_scene(SCENES / "hydrostatic_2d.toml"), engine="fast")
     hydro = result.summary["hydrostatic"]
     assert abs(hydro["bottom_pressure_ratio"] - 1) < 0.05, hydro

@@ -8,8 +8,8 @@ import types
 
 import pytest
 
-from verification import verify as v
-from verification.case import Check, Context, Outcome
+from sph.verification import verify as v
+from sph.verification.case import Check, Context, Outcome
 
 
 def test_check_senses_and_non_finite_values():
@@ -30,10 +30,10 @@ def test_regression_is_worse_than_baseline_beyond_tolerance():
 
 
 def _fake_case(monkeypatch, value: float):
-    module = types.ModuleType("verification.cases.fake")
+    module = types.ModuleType("sph.verification.cases.fake")
     module.NAME, module.TITLE, module.WHAT = "fake", "A fake case", "checks a number"
     module.run = lambda ctx: Outcome(checks=[Check("err", value, 1.0)], table="| a |\n|---|\n| 1 |\n")
-    monkeypatch.setitem(sys.modules, "verification.cases.fake", module)
+    monkeypatch.setitem(sys.modules, "sph.verification.cases.fake", module)
     monkeypatch.setattr(v, "CASES", v.CASES + ("fake",))
 
 
@@ -66,7 +66,7 @@ def test_a_crashing_case_is_a_named_failure(tmp_path, monkeypatch):
 
     def boom(ctx):
         raise RuntimeError("kernel exploded")
-    monkeypatch.setattr(sys.modules["verification.cases.fake"], "run", boom)
+    monkeypatch.setattr(sys.modules["sph.verification.cases.fake"], "run", boom)
     lines = []
     status, folder = v.verify("quick", ("fake",), out=tmp_path / "out", log=lines.append)
     assert status == 1 and any("kernel exploded" in line for line in lines)

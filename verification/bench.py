@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -23,6 +24,13 @@ from pathlib import Path
 
 import numpy as np
 from scipy.optimize import brentq
+
+import sph
+from sph.driver.engines import make_engine
+from sph.driver.environment import environment
+from sph.driver.output import atomic_path, new_run_folder, write_json, write_text
+from sph.driver.plotting import pyplot
+from sph.driver.run import time_step
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENE = ROOT / "scenes" / "dam_break_2d.toml"
@@ -67,14 +75,9 @@ def dx_for(n: float, dim: int) -> float:
 # ---- worker: one size in its own process --------------------------------------------------------
 
 def worker(engine: str, dim: int, n: float, steps: int, variant: str = "default") -> dict:
-    import resource
-
     t0 = time.perf_counter()
-    import numba
+    import numba  # imported here on purpose: its import is part of the start-up time measured
 
-    import sph
-    from sph.engines import make_engine
-    from sph.run import time_step
     scene = sph.parse_scene(dam_break_table(dim, variant), {"discretisation.dx": repr(dx_for(n, dim))})
     state = sph.make_state(scene)
     if variant != "default":  # a flowing state, so that the viscosity's v_ij . x_ij < 0 branch is taken
@@ -107,7 +110,7 @@ def worker(engine: str, dim: int, n: float, steps: int, variant: str = "default"
 
 
 def run_worker(engine: str, dim: int, n: float, steps: int, env: dict, variant: str = "default") -> dict:
-    cmd = [sys.executable, "-m", "verification.bench", "--worker", engine, str(dim), repr(n), str(steps),
+    cmd = [sys.executable, "-m", "sph.verification.bench", "--worker", engine, str(dim), repr(n), str(steps),
            variant]
     done = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, check=False)
     if done.returncode != 0:
@@ -118,12 +121,9 @@ def run_worker(engine: str, dim: int, n: float, steps: int, env: dict, variant: 
 def rebuild_interval(dim: int) -> float:
     """Mean steps between list rebuilds over a whole small dam break (the interval does not depend
     on N: dt and the skin both scale with h)."""
-    import sph
-    from fast.engine import FastEngine
-    from sph.run import time_step
     scene = sph.parse_scene(dam_break_table(dim), {"discretisation.dx": repr(dx_for(3000, dim))})
     state = sph.make_state(scene)
-    eng = FastEngine(scene)
+    eng = make_engine("fast", scene)
     while state.t < scene.scene.t_end:
         eng.step(state, min(time_step(scene, state), scene.scene.t_end - state.t))
     return state.step / max(1, eng.rebuilds)
@@ -204,12 +204,8 @@ def bench(dim: int = 2, sizes: tuple[float, ...] | None = None, threads: int | N
 
 def write_report(results: dict, out: str | Path) -> Path:
     """A run folder with report.md, metrics.json and the log-log plot of both engines."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
-    from sph.environment import environment
-    from sph.output import atomic_path, new_run_folder, write_json, write_text
 
     folder = new_run_folder(out, f"bench_{results['dim']}d")
     fig, ax = plt.subplots(figsize=(6, 4.5))

@@ -8,9 +8,14 @@ paragraph) and ``run(ctx: Context) -> Outcome``. ``ctx.profile`` is "quick", "de
 from __future__ import annotations
 
 import math
+import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
+
+import sph
+from sph.driver.output import atomic_path
+from sph.driver.plotting import pyplot
 
 SCENES = Path(__file__).resolve().parent.parent / "scenes"  # the shipped scenes the cases start from
 
@@ -80,11 +85,9 @@ def markdown_table(header: list[str], rows: list[list]) -> str:
 
 def save_figure(fig, ctx: Context, name: str) -> str:
     """Write a matplotlib figure atomically into the case's figures folder; returns its file name."""
-    from sph.output import atomic_path
     with atomic_path(ctx.figures / name) as tmp:
         fig.savefig(tmp, dpi=110, format="png")
-    import matplotlib.pyplot as plt
-    plt.close(fig)
+    pyplot().close(fig)
     return name
 
 
@@ -96,7 +99,7 @@ def single_thread():
     region costs more than it saves, and where other work on the cores makes spinning threads wait.
     Results are identical either way (no reassociation across threads)."""
     try:
-        import numba
+        import numba  # heavy, and the reference engine needs no Numba
     except ImportError:  # the reference engine needs no Numba
         yield
         return
@@ -110,9 +113,6 @@ def single_thread():
 
 def timed_simulation(path, overrides: dict[str, str], engine: str):
     """Load a scene with overrides and simulate it single-threaded: (scene, result, wall seconds)."""
-    import time
-
-    import sph
     scene = sph.load_scene(path, overrides)
     start = time.perf_counter()
     with single_thread():

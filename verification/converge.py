@@ -21,12 +21,11 @@ from typing import Callable
 
 import numpy as np
 
-from sph.scene import KERNELS
-from verification import study
-from verification.case import markdown_table
-from verification.study import StudyCase
-
-
+from sph.core.registry import KERNELS
+from sph.driver.plotting import pyplot
+from sph.verification import study
+from sph.verification.case import markdown_table
+from sph.verification.study import StudyCase
 
 # ---- the plan: which points ------------------------------------------------------------------------
 
@@ -52,7 +51,7 @@ def plan(case_name: str, resolutions=None, engine: str = "fast", kernels=None, h
 
 
 def _kernel_points(case: StudyCase, resolutions, engine, kernels, h_values, dims):
-    from verification.cases.kernel_convergence import LATTICES, PER_SIDE, minimum_n
+    from sph.verification.cases.kernel_convergence import LATTICES, PER_SIDE, minimum_n
     kernels = kernels or KERNELS
     dims = tuple(dims or (1, 2, 3))
     dx_points, h_points = [], []
@@ -78,7 +77,7 @@ def _kernel_points(case: StudyCase, resolutions, engine, kernels, h_values, dims
 
 
 def _integrator_points(case: StudyCase, resolutions, engine, kernels, h_values, dims):
-    from verification.cases.integrator_order import DT0
+    from sph.verification.cases.integrator_order import DT0
     dts = resolutions or case.resolutions
     if max(dts) > DT0 * (1 + 1e-9):
         raise ValueError(f"--resolutions: for integrators these are time steps; {max(dts):g} s is above the "
@@ -159,12 +158,10 @@ def _panels(rows: list[dict]) -> tuple[dict, int, int]:
 def plot(rows: list[dict], variable: str, path: Path, title: str, log_x: bool = True) -> None:
     """Error against the variable, one panel per error name (and dimension), one line a series;
     dotted: the expected slope through each line's finest point."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.ticker import NullFormatter
+    plt = pyplot()
+    from matplotlib.ticker import NullFormatter  # heavy: only for figures, after pyplot()
 
-    from sph.output import atomic_path
+    from sph.driver.output import atomic_path
     where, n_rows, n_cols = _panels(rows)
     fig, axes = plt.subplots(n_rows, n_cols, figsize=(4.8 * n_cols, 3.4 * n_rows), squeeze=False)
     styles = {"regular": "o-", "jittered": "s--"}
@@ -176,7 +173,7 @@ def plot(rows: list[dict], variable: str, path: Path, title: str, log_x: bool = 
             continue
         label = r["label"].replace(f"dim {r['config'].get('dim')}, ", "")  # the panel names the dimension
         label += f": {r['order']:.2f}" if log_x and math.isfinite(r["order"]) else ""
-        colour = f"C{KERNELS.index(r['config']['kernel'])}" if r["config"].get("lattice") else None
+        colour = f"C{list(KERNELS).index(r['config']['kernel'])}" if r["config"].get("lattice") else None
         line, = ax.plot(x[ok], y[ok], styles.get(r["config"].get("lattice"), "o-"), ms=3, lw=1, label=label,
                         color=colour)
         if log_x and r["expected"] is not None:
@@ -247,9 +244,9 @@ def summary_lines(res_rows: list[dict]) -> list[str]:
 
 def write_report(folder: Path, the_plan: dict, results: dict[str, dict]) -> dict:
     """report.md, metrics.json and the figures of a convergence study; returns the metrics."""
-    from sph.environment import environment
-    from sph.output import write_json, write_text
-    from sph.report import environment_lines
+    from sph.driver.environment import environment
+    from sph.driver.output import write_json, write_text
+    from sph.driver.report import environment_lines
 
     case = study.study_case(the_plan["case"])
     by_id = {study.point_id(p): p for p in the_plan["points"]}
@@ -268,10 +265,10 @@ def write_report(folder: Path, the_plan: dict, results: dict[str, dict]) -> dict
     statuses = [r.get("status") for r in results.values()]
     fixed = {k: v for k, v in res_points[0].items() if k not in (variable, "case")} if res_points else {}
     lines = [f"# Convergence study: {case.name}\n", f"{case.title}.\n",
-             f"- errors: " + "; ".join(f"`{k}`: {v}" for k, v in case.errors.items()),
+             "- errors: " + "; ".join(f"`{k}`: {v}" for k, v in case.errors.items()),
              f"- the sweep halves **{variable}**" + (" at fixed h/dx, so the smoothing and the discretisation "
                                                       "error both shrink" if variable == "dx" else " at fixed particles"),
-             f"- fixed in the first series: " + ", ".join(f"{k} = {v}" for k, v in fixed.items()),
+             "- fixed in the first series: " + ", ".join(f"{k} = {v}" for k, v in fixed.items()),
              f"- points: {len(the_plan['points'])} ({statuses.count('ok')} ok, {statuses.count('diverged')} diverged, "
              f"{len(statuses) - statuses.count('ok') - statuses.count('diverged')} other); point list "
              "`points.json`, results `results.jsonl` (resume with `sph converge --resume FOLDER`)\n"]
@@ -335,7 +332,7 @@ def cmd_converge(args: argparse.Namespace) -> int:
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     """Register ``sph converge``."""
-    from sph.engines import ENGINES
+    from sph.driver.engines import ENGINES
     p = sub.add_parser("converge", help="error against resolution: observed and expected orders, and h/dx",
                        description="Run a case at halving resolutions (h/dx fixed) and report the error against "
                                    "dx with observed (least-squares and pairwise) and expected orders, and a "

@@ -25,9 +25,11 @@ from typing import Callable
 
 import numpy as np
 
-from sph.scene import KERNELS
-from verification import study
-from verification.case import markdown_table
+from sph.core.registry import KERNELS
+from sph.core.scene import parse_overrides
+from sph.driver.plotting import pyplot
+from sph.verification import study
+from sph.verification.case import markdown_table
 
 INTEGRATORS = ("symplectic_euler", "leapfrog")
 CFLS = (1.0, 0.5)
@@ -108,8 +110,8 @@ _FACTS_CACHE: dict[str, dict] = {}
 def work_facts(point: dict) -> dict:
     """Particles, the estimated steps (t_end over the initial stable dt) and ordered pairs
     (particles x neighbours in the support ball) of a point; its scene is validated on the way."""
-    from sph.state import make_state
-    from sph.timestep import initial_bound
+    from sph.core.state import make_state
+    from sph.core.timestep import initial_bound
     scene = study.scene_for(point)
     key = study.point_id({k: v for k, v in point.items() if k not in ("integrator", "cfl", "engine")})
     if key not in _FACTS_CACHE:
@@ -301,11 +303,9 @@ def verdict(case: str, moves: list[dict]) -> str:
 # ---- the report -------------------------------------------------------------------------------------
 
 def plot(rows: list[dict], over: list[dict], front: list[int], path: Path, title: str) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
-    from sph.output import atomic_path
+    from sph.driver.output import atomic_path
     fig, ax = plt.subplots(figsize=(10, 6.5))
     markers = {"symplectic_euler": "o", "leapfrog": "^", "explicit_euler": "v"}
     for k, kernel in enumerate(KERNELS):
@@ -378,9 +378,9 @@ def analyse(the_plan: dict, results: dict[str, dict], budget: float) -> dict:
 
 def write_report(folder: Path, the_plan: dict, results: dict[str, dict], budget: float, workers: str) -> dict:
     """report.md, metrics.json and figures/error_vs_time.png of a cost study; returns the analysis."""
-    from sph.environment import environment
-    from sph.output import write_json, write_text
-    from sph.report import environment_lines
+    from sph.driver.environment import environment
+    from sph.driver.output import write_json, write_text
+    from sph.driver.report import environment_lines
 
     case = study.study_case(the_plan["case"])
     a = analyse(the_plan, results, budget)
@@ -489,19 +489,9 @@ def cost(case_name: str | None = None, budget: float | None = None, resolutions=
     return folder, analysis
 
 
-def _overrides(pairs: list[str]) -> dict[str, str]:
-    out = {}
-    for item in pairs:
-        key, sep, value = item.partition("=")
-        if not sep or not key.strip():
-            raise ValueError(f"--set: expected KEY=VALUE (e.g. effects.viscosity.model=laplacian), got {item!r}")
-        out[key.strip()] = value.strip()
-    return out
-
-
 def cmd_cost(args: argparse.Namespace) -> int:
     folder, a = cost(args.case, args.budget, args.resolutions, args.kernels, args.h_over_dx, args.integrators,
-                     args.cfl, args.q_max, not args.no_reference, _overrides(args.set), args.workers,
+                     args.cfl, args.q_max, not args.no_reference, parse_overrides(args.set), args.workers,
                      args.scheduler, args.out, args.resume)
     print(a["verdict"])
     for c in a["cheapest"]:

@@ -12,9 +12,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sph.engines import make_engine
-from sph.scene import Scene
-from sph.state import State, make_state
+from sph.core.scene import Scene
+from sph.core.state import State, make_state
+from sph.driver.engines import make_engine
+from sph.driver.run import time_step
 
 RTOL_EVALUATION = 1e-10
 RTOL_POSITIONS = 1e-8
@@ -67,7 +68,6 @@ def crosscheck(scene: Scene, state: State | None = None, steps: int = 50, dt: fl
               "a": scene.k / (scene.fluid.rho0 * scene.discretisation.h)}
     errors = {k: field_error(getattr(er, k)[fluid], getattr(ef, k)[fluid], floors[k]) for k in floors}
     if dt is None:
-        from sph.run import time_step
         dt = time_step(scene, state)
     s_ref, s_fast = state.copy(), state.copy()
     for _ in range(steps):

@@ -132,7 +132,7 @@ SIMULATION_EXPECTED: dict[tuple[str, str | None], tuple[float | None, str]] = {
 def study_case(name: str) -> StudyCase:
     """The named study case, or a ValueError with a did-you-mean."""
     if name not in CASES:
-        from sph.schema import did_you_mean
+        from sph.core.schema import did_you_mean
         raise ValueError(f"unknown case {name!r}{did_you_mean(name, CASES)}; cases: {', '.join(CASES)}")
     return CASES[name]
 
@@ -141,10 +141,10 @@ def expected_order(point: dict, error: str) -> tuple[float | None, str]:
     """The order the theory expects for a series of points like ``point``, and its source."""
     case = point["case"]
     if case == "kernel_interpolation":
-        from verification.cases.kernel_convergence import EXPECTED
+        from sph.verification.cases.kernel_convergence import EXPECTED
         return EXPECTED[(point["lattice"], error)]
     if case == "integrators":
-        from verification.cases.integrator_order import EXPECTED
+        from sph.verification.cases.integrator_order import EXPECTED
         return EXPECTED.get(point["integrator"], (None, ""))
     return SIMULATION_EXPECTED.get((case, point.get("viscosity")), (None, ""))
 
@@ -179,8 +179,8 @@ def scene_for(point: dict):
     """The scene a simulation point runs: the case's own scene and overrides, then the point's knobs
     and its ``set`` (user overrides). Raises SceneError for an impossible combination."""
     import sph
-    from verification.cases import hydrostatic, poiseuille, taylor_green
-    from verification.case import SCENES
+    from sph.verification.case import SCENES
+    from sph.verification.cases import hydrostatic, poiseuille, taylor_green
     case, dx = point["case"], point["dx"]
     if case == "hydrostatic":
         path, base = SCENES / "hydrostatic_2d.toml", hydrostatic.case_overrides("adami", 1.0, dx)
@@ -218,8 +218,8 @@ def evaluate(point: dict) -> dict:
     (interacting ordered pairs at the end) and ``pair_steps``; "diverged" when the run blew up
     (an answer: that configuration does not work); "error" with the message otherwise.
     """
-    from sph.engines import RunDiverged
-    from verification.case import single_thread
+    from sph.core.protocol import RunDiverged
+    from sph.verification.case import single_thread
 
     start = time.perf_counter()
     result = {"id": point_id(point), "point": point}
@@ -237,7 +237,7 @@ def evaluate(point: dict) -> dict:
 
 
 def _measure_kernel(point: dict) -> dict:
-    from verification.cases.kernel_convergence import LATTICES, operator_errors
+    from sph.verification.cases.kernel_convergence import LATTICES, operator_errors
     n = round(1.0 / point["dx"])
     start = time.perf_counter()
     errors = operator_errors(point["kernel"], point["dim"], n, point["h_over_dx"], LATTICES[point["lattice"]],
@@ -246,7 +246,7 @@ def _measure_kernel(point: dict) -> dict:
 
 
 def _measure_integrator(point: dict) -> dict:
-    from verification.cases.integrator_order import energy_error
+    from sph.verification.cases.integrator_order import energy_error
     start = time.perf_counter()
     out = energy_error(point["engine"], point["integrator"], point["dt"])
     return {"errors": {"energy": out["energy"]}, "wall_s": time.perf_counter() - start, "steps": out["steps"],
@@ -255,7 +255,8 @@ def _measure_integrator(point: dict) -> dict:
 
 def _measure_simulation(point: dict) -> dict:
     import sph
-    from sph.engines import RunDiverged, make_engine
+    from sph.core.protocol import RunDiverged
+    from sph.driver.engines import make_engine
     scene = scene_for(point)
     engine = point["engine"]
     warm_up(scene, engine)
@@ -271,9 +272,9 @@ def _measure_simulation(point: dict) -> dict:
 def warm_up(scene, engine: str) -> None:
     """Two steps of the same configuration first, so that compiling (or loading the compiled
     kernels from the cache) is not charged to the timed run."""
-    from sph.engines import make_engine
-    from sph.state import make_state
-    from sph.timestep import initial_bound
+    from sph.core.state import make_state
+    from sph.core.timestep import initial_bound
+    from sph.driver.engines import make_engine
     state = make_state(scene)
     eng = make_engine(engine, scene)
     eng.check_size(state.n)
@@ -283,19 +284,19 @@ def warm_up(scene, engine: str) -> None:
 
 
 def _hydrostatic_errors(scene, result) -> dict:
-    from verification.cases.hydrostatic import analyse
+    from sph.verification.cases.hydrostatic import analyse
     p = analyse("study", scene, result)
     return {"p_l2": p.l2, "p_max": p.max_err}
 
 
 def _poiseuille_errors(scene, result) -> dict:
-    from verification.cases.poiseuille import TIMES, errors
+    from sph.verification.cases.poiseuille import TIMES, errors
     err = errors(scene, result, TIMES + (scene.scene.t_end,))
     return {"l2_end": err["l2"][-1], **{f"l2_t{k + 1}": v for k, v in enumerate(err["l2"][:-1])}}
 
 
 def _taylor_green_errors(scene, result) -> dict:
-    from verification.cases.taylor_green import rates
+    from sph.verification.cases.taylor_green import rates
     r = rates(result)
     return {"ke_rate": abs(r["ke_error"]), "vmax_rate": abs(r["vmax_error"])}
 
@@ -340,7 +341,7 @@ def open_study(command: str, the_plan: dict, folder: Path | None, out: str | Pat
         workers, scheduler = 1, None
     with open_executor(workers, scheduler) as executor:
         if folder is None:
-            from sph.output import new_run_folder
+            from sph.driver.output import new_run_folder
             folder = new_run_folder(out, f"{command}_{the_plan['case']}")
             write_plan(folder, the_plan)
         yield executor, folder
@@ -403,7 +404,7 @@ def run_points(points: list[dict], executor: cf.Executor, slots: int, on_result:
 
 def write_plan(folder: Path, plan: dict) -> None:
     """points.json: the command, case, options and the full point list of a sweep."""
-    from sph.output import write_json
+    from sph.driver.output import write_json
     write_json(folder / "points.json", plan)
 
 
@@ -440,7 +441,7 @@ def resumed_plan(folder: str | Path, command: str, case_name: str | None) -> dic
 
 def write_results(folder: Path, results: Iterable[dict]) -> None:
     """Rewrite results.jsonl (atomically: a temporary file renamed into place)."""
-    from sph.output import json_default, write_text
+    from sph.driver.output import json_default, write_text
     write_text(Path(folder) / "results.jsonl", "".join(json.dumps(r, default=json_default) + "\n" for r in results))
 
 

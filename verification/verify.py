@@ -16,7 +16,11 @@ import traceback
 from dataclasses import dataclass
 from pathlib import Path
 
-from verification.case import Check, Context, Outcome, markdown_table
+from sph.core.schema import did_you_mean
+from sph.driver.environment import environment
+from sph.driver.output import new_run_folder, write_json, write_text
+from sph.driver.report import environment_lines
+from sph.verification.case import Check, Context, Outcome, markdown_table
 
 CASES = ("kernel_identities", "momentum", "energy", "hydrostatic", "crosscheck", "poiseuille", "taylor_green",
          # the hard cases (issue 5): stable and physical, or stopped with a diagnosis
@@ -47,9 +51,8 @@ class CaseRun:
 
 def case_module(name: str):
     if name not in CASES:
-        from sph.schema import did_you_mean
         raise ValueError(f"unknown case {name!r}{did_you_mean(name, CASES)}; cases: {', '.join(CASES)}")
-    return importlib.import_module(f"verification.cases.{name}")
+    return importlib.import_module(f"sph.verification.cases.{name}")
 
 
 def load_baselines(path: Path | None = None) -> dict:
@@ -74,7 +77,6 @@ def regressions(case: str, checks: list[Check], baselines: dict, profile: str) -
 
 def write_baselines(runs: list[CaseRun], profile: str, path: Path | None = None) -> None:
     """Replace the figures of the cases that ran in this profile; keep everything else."""
-    from sph.output import write_text
     path = path or BASELINES
     data = load_baselines(path)
     data.setdefault(profile, {})  # only the cases that ran are replaced (--case runs a few)
@@ -111,7 +113,6 @@ def run_case(name: str, ctx: Context, log=print) -> CaseRun:
 def verify(profile: str = "default", cases: tuple[str, ...] | None = None, out: str | Path = "reports",
            update_baselines: bool = False, engine: str = "fast", log=print) -> tuple[int, Path]:
     """Run the cases of a profile; returns (exit status, report folder)."""
-    from sph.output import new_run_folder
     names = tuple(cases or CASES)
     for name in names:
         case_module(name)  # unknown names fail before anything is written
@@ -143,10 +144,6 @@ def verify(profile: str = "default", cases: tuple[str, ...] | None = None, out: 
 
 
 def write_verify_report(folder: Path, profile: str, runs: list[CaseRun], engine: str) -> None:
-    from sph.environment import environment
-    from sph.output import write_json, write_text
-    from sph.report import environment_lines
-
     total = sum(r.seconds for r in runs)
     lines = [f"# Verification report ({profile} profile)\n",
              f"Engine for the physics cases: **{engine}**. {sum(r.passed for r in runs)} of {len(runs)} cases "

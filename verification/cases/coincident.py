@@ -24,8 +24,9 @@ from pathlib import Path
 import numpy as np
 
 import sph
-from sph.engines import make_engine
-from verification.case import Check, Context, Outcome, markdown_table, save_figure, single_thread
+from sph.driver.engines import make_engine
+from sph.driver.plotting import pyplot
+from sph.verification.case import Check, Context, Outcome, markdown_table, save_figure, single_thread
 
 NAME = "coincident"
 TITLE = "Near-coincident particles: finite forces, no NaN, they separate"
@@ -126,9 +127,7 @@ def run(ctx: Context) -> Outcome:
 
 
 def plot(histories):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 4))
     for (kernel, start), (t, d) in histories.items():
         ax.semilogy(t, d, "-" if start == "pair" else "--", label=f"{kernel}, {start}")

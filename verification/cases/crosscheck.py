@@ -5,8 +5,8 @@ from __future__ import annotations
 import tomllib
 
 import sph
-from verification.case import SCENES, Check, Context, Outcome, markdown_table
-from verification.crosscheck import RTOL_EVALUATION, RTOL_POSITIONS, crosscheck
+from sph.verification.case import SCENES, Check, Context, Outcome, markdown_table
+from sph.verification.crosscheck import RTOL_EVALUATION, RTOL_POSITIONS, crosscheck
 
 NAME = "crosscheck"
 TITLE = "Reference and fast engine agree on every shipped scene"

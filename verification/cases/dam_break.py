@@ -27,7 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from verification.case import SCENES, Check, Context, Outcome, markdown_table, save_figure, timed_simulation
+from sph.driver.plotting import pyplot
+from sph.verification.case import SCENES, Check, Context, Outcome, markdown_table, save_figure, timed_simulation
 
 NAME = "dam_break"
 TITLE = "Dam break 2-D: stable through impact and overturning, surge front against Martin & Moyce (1952)"
@@ -113,9 +114,7 @@ def run(ctx: Context) -> Outcome:
 
 
 def plot(T_sim, Z_sim, data, dx):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 4))
     ax.plot(T_sim, Z_sim, "C0-", label=f"SPH, a/dx = {A / dx:.0f}")
     ax.plot(data["martin_moyce_n2_2"]["T"], data["martin_moyce_n2_2"]["Z"], "ks", ms=5,

@@ -24,10 +24,11 @@ from pathlib import Path
 import numpy as np
 
 import sph
-from sph.engines import RunDiverged, make_engine
-from sph.run import time_step
-from sph.watchdog import check_state
-from verification.case import Check, Context, Outcome, markdown_table, save_figure
+from sph.driver.engines import make_engine
+from sph.driver.plotting import pyplot
+from sph.driver.run import time_step
+from sph.driver.watchdog import check_state
+from sph.verification.case import Check, Context, Outcome, markdown_table, save_figure
 
 NAME = "droplet_impact"
 TITLE = "Droplet impact at Mach 0.1: stable, and the fluid's momentum balances the wall force"
@@ -138,9 +139,7 @@ def run(ctx: Context) -> Outcome:
 
 
 def plot(times, momenta, p0, state, dx):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     fig, ax = plt.subplots(1, 2, figsize=(10, 3.6))
     ax[0].plot(times, np.array(momenta) / p0)
     ax[0].set(xlabel="t [s]", ylabel="P_y(t) / P_y(0)", title="fluid momentum (the wall reverses it)")

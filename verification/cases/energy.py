@@ -3,13 +3,13 @@ Euler grows."""
 
 from __future__ import annotations
 
-
 import numpy as np
 
 import sph
-from sph.diagnostics import diagnostics
-from sph.engines import make_engine
-from verification.case import Check, Context, Outcome, markdown_table, save_figure, single_thread
+from sph.driver.diagnostics import diagnostics
+from sph.driver.engines import make_engine
+from sph.driver.plotting import pyplot
+from sph.verification.case import Check, Context, Outcome, markdown_table, save_figure, single_thread
 
 NAME = "energy"
 TITLE = "Energy: symplectic Euler bounded and O(dt), leapfrog O(dt^2), explicit Euler grows"
@@ -28,7 +28,7 @@ WHAT = ("`monaghan` with summation density and no viscosity is Hamiltonian: kine
 # is ~1 and no integrator is in its asymptotic regime (measured with a 1-D wave at Mach 0.1:
 # leapfrog order 1.6).
 N_SIDE, L, RHO0, C0, U = 20, 1.0, 1000.0, 10.0, 0.01
-CFL = 0.25  # dt = CFL h / c0, the acoustic bound of DESIGN section 3 (|v| << c0)
+CFL = 0.25  # dt = CFL h / c0, the acoustic bound of docs/physics.md (|v| << c0)
 SAMPLE = 5  # energy every 5 steps at dt, every 10 at dt/2: the same instants
 WINDOW = 1000  # steps at dt for the first/last means
 BLOW_UP = 10.0  # explicit Euler stops once the error reaches 10 E_kin(0)
@@ -122,9 +122,7 @@ def _slope(r: dict) -> float:
 
 
 def _plot(ctx: Context, runs: dict, levels: dict) -> str:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, (left, right) = plt.subplots(1, 2, figsize=(12, 4.4), gridspec_kw={"width_ratios": [2, 1]})
     styles = {"symplectic_euler": "tab:blue", "leapfrog": "tab:green", "explicit_euler": "tab:red"}

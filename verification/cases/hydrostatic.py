@@ -2,7 +2,7 @@
 exact hydrostatic solution of the Tait EOS, the residual velocity, the free-surface height against
 the mass-conserving height; both wall models; and the lecture formulation's factor of 2.
 
-Exact solution (REFERENCES.md, "Analytic solutions"): dp/dy = -rho(p) g with the inverse Tait EOS
+Exact solution (docs/physics.md, "Closed-form solutions"): dp/dy = -rho(p) g with the inverse Tait EOS
 rho = rho0 (1 + (p - p_b)/k)^(1/gamma) integrates to
 
     (1 + (p - p_b)/k)^e = 1 + e rho0 g (H - y) / k,    e = 1 - 1/gamma,
@@ -33,7 +33,8 @@ from dataclasses import dataclass
 import numpy as np
 
 import sph
-from verification.case import SCENES, Check, Context, Outcome, markdown_table, save_figure
+from sph.driver.plotting import pyplot
+from sph.verification.case import SCENES, Check, Context, Outcome, markdown_table, save_figure
 
 NAME = "hydrostatic"
 TITLE = "Hydrostatic column with walls: pressure profile against the exact Tait solution"
@@ -228,9 +229,7 @@ def analyse(tag: str, scene, result) -> Profile:
 
 
 def plot_profiles(ctx: Context, profiles: list[Profile]) -> str:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     dims = sorted({p.dim for p in profiles})
     fig, axes = plt.subplots(2, len(dims), figsize=(5.5 * len(dims), 8.5), squeeze=False,
@@ -268,9 +267,7 @@ def plot_profiles(ctx: Context, profiles: list[Profile]) -> str:
 
 
 def plot_velocity(ctx: Context, profiles: list[Profile], lecture: Profile | None) -> str:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, ax = plt.subplots(figsize=(7.5, 4.2))
     for p in profiles + ([lecture] if lecture is not None else []):

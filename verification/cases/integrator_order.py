@@ -14,9 +14,10 @@ import math
 
 import numpy as np
 
-from verification.case import Check, Context, Outcome, markdown_table, save_figure, single_thread
-from verification.cases import energy
-from verification.study import order_fit, pairwise_orders
+from sph.driver.plotting import pyplot
+from sph.verification.case import Check, Context, Outcome, markdown_table, save_figure, single_thread
+from sph.verification.cases import energy
+from sph.verification.study import order_fit, pairwise_orders
 
 NAME = "integrator_order"
 TITLE = "Time integrators alone: observed order of the energy error against dt (symplectic Euler 1, leapfrog 2)"
@@ -54,9 +55,7 @@ def energy_error(engine: str, integrator: str, dt: float, window: float = WINDOW
 
 
 def plot(ctx: Context, rows: list[dict]) -> str:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, ax = plt.subplots(figsize=(6.2, 4.4))
     for r in rows:

@@ -3,14 +3,14 @@ regular and on a jittered lattice, for every kernel in 1-3 D, as dx halves at fi
 
 The field is f(x) = prod_a sin(2 pi x_a + phi_a) in the periodic unit box (no boundaries), with
 its exact gradient and Laplacian (-d (2 pi)^2 f). Particles sit on the cell-centred lattice of
-spacing dx = 1/n (``sph.state.lattice``), or on that lattice displaced by a uniform random
+spacing dx = 1/n (``sph.core.state.lattice``), or on that lattice displaced by a uniform random
 fraction of dx per axis (like ``fluid.jitter``). Every SPH sum is centred at a target particle i
 over its neighbours j (minimum image), with r_ij = x_i - x_j and gradW_ij = dW/dx_i:
 
 - ``value``:    sum_j f_j W_ij / sum_j W_ij, the lecture's step-6 interpolation with Shepard
   normalisation (on a regular lattice the same as V_j = m_j / rho_j with summation density);
 - ``gradient``: sum_j V (f_j - f_i) gradW_ij with V = dx^d / S0 (the volume m / rho0 of a particle
-  at rest density, ``sph.state.rest_mass``): the difference form of the lecture's gradient;
+  at rest density, ``sph.core.state.rest_mass``): the difference form of the lecture's gradient;
 - ``gradient_corrected``: the same, multiplied by the inverse of the first moment
   sum_j V (x_j - x_i) (x) gradW_ij (Bonet & Lok 1999), exact for linear fields on any particles;
 - ``laplacian``: 2 sum_j V (f_i - f_j) (r_ij . gradW_ij) / r_ij^2 (Brookshaw 1985; the operator of
@@ -29,9 +29,10 @@ import math
 import numpy as np
 from scipy.spatial import cKDTree
 
-from reference.kernels import KERNELS, make_kernel
-from verification.case import Check, Context, Outcome, markdown_table, save_figure
-from verification.study import order_fit, pairwise_orders
+from sph.driver.plotting import pyplot
+from sph.reference.kernels import KERNELS, make_kernel
+from sph.verification.case import Check, Context, Outcome, markdown_table, save_figure
+from sph.verification.study import order_fit, pairwise_orders
 
 NAME = "kernel_convergence"
 TITLE = "Kernel approximation of a smooth field, its gradient and Laplacian: observed order against dx"
@@ -102,7 +103,7 @@ def field(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def particles(n: int, dim: int, jitter: float, seed: int = 0) -> np.ndarray:
     """The cell-centred lattice of n^d particles in the unit box, displaced by up to jitter dx per axis."""
-    from sph.state import lattice
+    from sph.core.state import lattice
     x = lattice((0.0,) * dim, (1.0,) * dim, 1.0 / n)
     if jitter > 0:
         x = x + np.random.default_rng(seed).uniform(-1, 1, size=x.shape) * jitter / n
@@ -189,9 +190,7 @@ def sweep(per_side: dict[int, tuple[int, ...]], kernels=KERNELS, lattices=LATTIC
 
 
 def plot(ctx: Context, rows: list[dict]) -> str:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     dims = sorted({r["dim"] for r in rows})
     fig, axes = plt.subplots(len(OPERATORS), len(dims), figsize=(4.2 * len(dims), 2.9 * len(OPERATORS)),

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 from scipy import integrate
 
-from reference.kernels import KERNELS, make_kernel
-from verification.case import Check, Context, Outcome, markdown_table
+from sph.reference.kernels import KERNELS, make_kernel
+from sph.verification.case import Check, Context, Outcome, markdown_table
 
 NAME = "kernel_identities"
 TITLE = "Kernel identities (normalisation, Laplacian, lattice sums), every kernel in 1-3 D"
@@ -16,7 +16,7 @@ WHAT = ("For each kernel and dimension: the integral of W over R^d equals its an
         "slip 3: W'' alone does not, except in 1-D); on a regular lattice at h/dx = 1.3 and 2.0 the "
         "partition of unity S0 = sum_j V W_ij and the first moment S1 = sum_j V (x_j - x_i) gradW_ij "
         "approach 1, within 0.02 (1.5 dx/h)^(d+3) (the bound of tests/test_kernels.py, from the kernels' "
-        "Fourier decay; REFERENCES.md quotes S0 = 1.0105 for Wendland C2 in 2-D at h/dx = 1.3).")
+        "Fourier decay; docs/physics.md quotes S0 = 1.0105 for Wendland C2 in 2-D at h/dx = 1.3).")
 
 
 def radial_mass(kernel) -> float:

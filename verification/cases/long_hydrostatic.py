@@ -19,9 +19,10 @@ import math
 import numpy as np
 
 import sph
-from sph.timestep import initial_bound
-from verification.case import SCENES, Check, Context, Outcome, markdown_table, save_figure, timed_simulation
-from verification.cases.hydrostatic import column_surface
+from sph.core.timestep import initial_bound
+from sph.driver.plotting import pyplot
+from sph.verification.case import SCENES, Check, Context, Outcome, markdown_table, save_figure, timed_simulation
+from sph.verification.cases.hydrostatic import column_surface
 
 NAME = "long_hydrostatic"
 TITLE = "Long hydrostatic run (10^5 steps, fast engine): no drift of the column, no growth of kinetic energy"
@@ -81,9 +82,7 @@ def run(ctx: Context) -> Outcome:
 
 
 def plot(t, H, kinetic):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     fig, ax = plt.subplots(1, 2, figsize=(10, 3.6))
     ax[0].plot(t, H / H[0] - 1.0)
     ax[0].set(xlabel="t [s]", ylabel="H(t) / H(0) - 1", title="surface height")

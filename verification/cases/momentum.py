@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-
 import numpy as np
 
 import sph
-from sph.engines import make_engine
-from verification.case import Check, Context, Outcome, markdown_table, save_figure, single_thread
+from sph.driver.engines import make_engine
+from sph.driver.plotting import pyplot
+from sph.verification.case import Check, Context, Outcome, markdown_table, save_figure, single_thread
 
 NAME = "momentum"
 TITLE = "Total momentum: exact for monaghan, for lecture only with equal particle volumes"
@@ -84,9 +84,7 @@ def _run(engine_name: str, formulation: str, spread: float, steps: int) -> dict:
 
 
 def _plot(ctx: Context, runs: list[dict], fit: tuple[float, float]) -> str:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.2))
     floor = 1e-18  # log axis: exact zeros drawn at the floor

@@ -14,11 +14,11 @@ unclamped run falls below 0.1 dx (the instability is real and the measure sees i
 
 from __future__ import annotations
 
-
 import numpy as np
 from scipy.spatial import cKDTree
 
-from verification.case import SCENES, Check, Context, Outcome, markdown_table, save_figure, timed_simulation
+from sph.driver.plotting import pyplot
+from sph.verification.case import SCENES, Check, Context, Outcome, markdown_table, save_figure, timed_simulation
 
 NAME = "negative_pressure"
 TITLE = "Negative pressure at the free surface: clumping unclamped, a regular surface clamped"
@@ -64,9 +64,7 @@ def run(ctx: Context) -> Outcome:
 
 
 def plot(finals, dx):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.8), sharey=True)
     for ax, (tag, snap) in zip(axes, finals.items()):
         fluid = ~snap.is_wall

@@ -1,6 +1,6 @@
 """Poiseuille start-up flow (Morris, Fox & Zhu 1997, J. Comput. Phys. 136, 214): plates at y = 0 and
 y = L, periodic along x, a uniform body force F along x, fluid starting from rest. Series solution
-(REFERENCES.md, "Analytic solutions"):
+(docs/physics.md, "Closed-form solutions"):
 
     u(y, t) = F/(2 nu) y (L - y)
               - sum_{n>=0} 4 F L^2 / (nu pi^3 (2n+1)^3) sin((2n+1) pi y / L) exp(-(2n+1)^2 pi^2 nu t / L^2)
@@ -37,13 +37,12 @@ What the shipped scene needs (overrides below; see ``notes`` for the measured fi
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 
 import sph
-from verification.case import (
-    SCENES, Check, Context, Outcome, markdown_table, save_figure, timed_simulation)
+from sph.driver.plotting import pyplot
+from sph.verification.case import SCENES, Check, Context, Outcome, markdown_table, save_figure, timed_simulation
 
 NAME = "poiseuille"
 TITLE = "Poiseuille start-up flow against the series solution (Morris, Fox & Zhu 1997)"
@@ -140,9 +139,7 @@ def binned(y: np.ndarray, u: np.ndarray, dx: float) -> tuple[np.ndarray, np.ndar
 
 
 def figure(ctx: Context, runs: dict, nu: float, L: float, F: float, dx: float) -> str:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     u_max = F * L**2 / (8 * nu)
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.6))

@@ -20,10 +20,10 @@ import math
 import numpy as np
 
 import sph
-from sph.engines import RunDiverged
-from sph.scene import FORMULATIONS, KERNELS
-from sph.timestep import initial_bound
-from verification.case import Check, Context, Outcome, markdown_table, single_thread
+from sph.core.protocol import RunDiverged
+from sph.core.registry import FORMULATIONS, KERNELS
+from sph.core.timestep import initial_bound
+from sph.verification.case import Check, Context, Outcome, markdown_table, single_thread
 
 NAME = "random_scenes"
 TITLE = "Random scenes in the validated ranges: completed and finite, stopped by the watchdog, or refused"
@@ -64,8 +64,8 @@ def random_table(seed: int) -> dict:
     table = {
         "scene": {"name": f"random_{seed}", "dimension": dim, "t_end": 1.0},
         "discretisation": {"dx": dx, "h_over_dx": float(rng.uniform(1.0, 2.0)),
-                           "kernel": KERNELS[int(rng.integers(len(KERNELS)))],
-                           "formulation": FORMULATIONS[int(rng.integers(len(FORMULATIONS)))]},
+                           "kernel": list(KERNELS)[int(rng.integers(len(KERNELS)))],
+                           "formulation": list(FORMULATIONS)[int(rng.integers(len(FORMULATIONS)))]},
         "time": {"integrator": ["symplectic_euler", "leapfrog"][int(rng.integers(2))]},
         "domain": {"lower": lower, "upper": upper, **({} if walled else {"periodic": [True] * dim})},
         "fluid": {"rho0": 1000.0, "block": [{"lower": [0.0] * dim, "upper": fluid_upper}],

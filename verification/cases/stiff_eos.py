@@ -19,9 +19,9 @@ import math
 import numpy as np
 
 import sph
-from sph.engines import RunDiverged
-from sph.timestep import initial_bound
-from verification.case import SCENES, Check, Context, Outcome, markdown_table, single_thread, timed_simulation
+from sph.core.protocol import RunDiverged
+from sph.core.timestep import initial_bound
+from sph.verification.case import SCENES, Check, Context, Outcome, markdown_table, single_thread, timed_simulation
 
 NAME = "stiff_eos"
 TITLE = "Stiff EOS: c0 ten times the needed value; auto dt stays stable, an unstable fixed dt is stopped"

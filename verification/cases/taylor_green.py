@@ -1,4 +1,4 @@
-"""Taylor-Green vortex in the unit periodic box (REFERENCES.md, "Analytic solutions"), Re = U L / nu = 100,
+"""Taylor-Green vortex in the unit periodic box (docs/physics.md, "Closed-form solutions"), Re = U L / nu = 100,
 U = 1, c0 = 10 U:
 
     u = -U e^{bt} cos(2 pi x) sin(2 pi y),  v = U e^{bt} sin(2 pi x) cos(2 pi y),  b = -8 pi^2 / Re,
@@ -42,8 +42,18 @@ import math
 import numpy as np
 
 import sph
-from verification.case import (
-    SCENES, Check, Context, Outcome, markdown_table, save_figure, single_thread, timed_simulation)
+from sph.driver.engines import make_engine
+from sph.driver.plotting import pyplot
+from sph.verification.case import (
+    SCENES,
+    Check,
+    Context,
+    Outcome,
+    markdown_table,
+    save_figure,
+    single_thread,
+    timed_simulation,
+)
 
 NAME = "taylor_green"
 TITLE = ("Taylor-Green vortex, Re = 100: decay of the kinetic energy and max|v| against exp(-16 pi^2 t/Re) "
@@ -107,9 +117,7 @@ def rates(result) -> dict:
 def figure(ctx: Context, runs: dict[str, dict], label: str) -> str:
     """Top: KE / KE(0) and max|v| / U on a log axis with the analytic decays (every run). Bottom: the
     checked runs divided by the analytic decay over the fitted window."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, axes = plt.subplots(2, 2, figsize=(12, 8.5))
     t_max = max(r["t"][-1] for r in runs.values())
@@ -146,7 +154,6 @@ def figure(ctx: Context, runs: dict[str, dict], label: str) -> str:
 def exact_map_density(engine_name: str, h_over_dx: float, n: int, times=(0.1, 0.2)) -> dict[float, float]:
     """rms |rho/rho0 - 1| of the engine's summation density on the lattice moved along the exact
     trajectories (RK4, dt = 1e-3): the density error that the lattice's deformation alone causes."""
-    from sph.engines import make_engine
     scene = sph.load_scene(SCENE, {**CASE, "discretisation.h_over_dx": repr(h_over_dx),
                                    "discretisation.dx": repr(1.0 / n)})
     state = sph.make_state(scene)

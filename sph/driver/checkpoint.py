@@ -15,10 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
-from sph.output import json_default, write_json, write_npz
-from sph.scene import Scene, scene_table
-from sph.schema import SceneError, build
-from sph.state import State
+from sph.core.scene import Scene, scene_table
+from sph.core.schema import SceneError, build
+from sph.core.state import State
+from sph.driver.output import json_default, write_json, write_npz
 
 CHECKPOINT = "checkpoint.npz"
 SCENE = "scene.json"

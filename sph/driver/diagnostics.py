@@ -2,15 +2,15 @@
 
 Energies are sums over fluid particles: kinetic 1/2 m |v|^2, gravitational -m g . x, and the
 internal energy of the Tait EOS, e(rho) = integral p/rho^2 drho with e(rho0) = 0:
-e = k [rho^(gamma-1) / ((gamma-1) rho0^gamma) + 1/rho] - k gamma / ((gamma-1) rho0)  (REFERENCES.md).
+e = k [rho^(gamma-1) / ((gamma-1) rho0^gamma) + 1/rho] - k gamma / ((gamma-1) rho0)  (docs/physics.md).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from sph.scene import Scene
-from sph.state import State
+from sph.core.scene import Scene
+from sph.core.state import State
 
 
 def tait_internal_energy(rho: np.ndarray, rho0: float, k: float, gamma: float,

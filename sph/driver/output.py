@@ -1,4 +1,4 @@
-"""Run folders and files that are never half-written (DESIGN section 6).
+"""Run folders and files that are never half-written (docs/architecture.md, outputs).
 
 Every file goes to a temporary name in the same folder and is renamed into place, so an
 interrupted run leaves either the old file or the new one, never a torn one.
@@ -19,8 +19,9 @@ from pathlib import Path
 from typing import Iterator
 
 import numpy as np
+from pyevtk.hl import imageToVTK, pointsToVTK
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]  # the checkout: sph/driver/output.py
 _UMASK = os.umask(0o022)
 os.umask(_UMASK)
 
@@ -123,8 +124,6 @@ def _vtk_fields(point_data: dict[str, np.ndarray], shape: tuple[int, ...]) -> di
 
 def write_vtu(path: str | Path, x: np.ndarray, point_data: dict[str, np.ndarray]) -> None:
     """Particles as a VTK unstructured grid of points (ParaView), through pyevtk."""
-    from pyevtk.hl import pointsToVTK
-
     coords = [np.ascontiguousarray(x[:, a]) if a < x.shape[1] else np.zeros(len(x)) for a in range(3)]
     with atomic_path(path) as tmp:
         pointsToVTK(str(tmp.with_suffix("")), *coords, data=_vtk_fields(point_data, (len(x),)))
@@ -133,7 +132,6 @@ def write_vtu(path: str | Path, x: np.ndarray, point_data: dict[str, np.ndarray]
 def write_vti(path: str | Path, lower: np.ndarray, spacing: float, shape: tuple[int, ...],
               point_data: dict[str, np.ndarray]) -> None:
     """The step-6 grid as a VTK image (ParaView). Arrays are (M,) or (M, d), grid points in C order."""
-    from pyevtk.hl import imageToVTK
 
     full = tuple(shape) + (1,) * (3 - len(shape))
     origin = tuple(float(lower[a]) if a < len(lower) else 0.0 for a in range(3))

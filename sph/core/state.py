@@ -13,8 +13,9 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import cKDTree
 
-from sph import expressions
-from sph.scene import AXES, Block, Scene, SceneError
+from sph.core import expressions
+from sph.core.registry import KERNELS
+from sph.core.scene import AXES, Block, Scene, SceneError
 
 
 @dataclass
@@ -82,15 +83,13 @@ def rest_mass(scene: Scene) -> float:
     sum sum_j dx^d W_ij (1.0105 for Wendland C2 at h/dx = 1.3 in 2-D), a 7 % stiffness offset in the
     Tait pressure. Dividing by the lattice sum removes that offset, so a lattice at rest has p = 0.
     """
-    from reference.kernels import make_kernel  # the readable kernel, used only for this one sum
-
     disc = scene.discretisation
-    kernel = make_kernel(disc.kernel, scene.dim, disc.h, disc.q_max)
-    reach = int(math.ceil(kernel.support / disc.dx)) + 1
+    kernel = KERNELS[disc.kernel]
+    reach = int(math.ceil(disc.support / disc.dx)) + 1
     offsets = np.arange(-reach, reach + 1) * disc.dx
     mesh = np.meshgrid(*([offsets] * scene.dim), indexing="ij")
     r = np.sqrt(sum(c**2 for c in mesh)).ravel()
-    return scene.fluid.rho0 / float(np.sum(kernel.W(r)))
+    return scene.fluid.rho0 / float(np.sum(kernel.value(r, scene.dim, disc.h, disc.q_max)))
 
 
 def _block_velocity(block: Block, x: np.ndarray) -> np.ndarray:
@@ -132,7 +131,7 @@ def hydrostatic_compression(scene: Scene, block: Block, x: np.ndarray) -> np.nda
     """Move lattice points along gravity so that the column starts in Tait hydrostatic balance.
 
     The mass per area above a point at lattice depth s = H0 - y0 is rho0 s, so p = rho0 g s exactly,
-    and rho = rho0 (1 + (p - p_b)/k)^(1/gamma) (REFERENCES.md). Each layer is thinned by rho0 / rho:
+    and rho = rho0 (1 + (p - p_b)/k)^(1/gamma) (docs/physics.md). Each layer is thinned by rho0 / rho:
     y = integral_0^y0 rho0/rho dy0' = [u(0)^(1-1/gamma) - u(y0)^(1-1/gamma)] / (a (1 - 1/gamma)),
     u(y0) = 1 + a (H0 - y0), a = rho0 g / k, measured from the block's bottom against gravity.
     """

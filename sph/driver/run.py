@@ -12,59 +12,24 @@ import sys
 import threading
 import time
 from contextlib import contextmanager
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Iterator
 
 import numpy as np
 from tqdm import tqdm
 
-from sph.diagnostics import diagnostics, hydrostatic_check
-from sph.checkpoint import load_checkpoint, save_checkpoint, write_scene
-from sph.engines import RunDiverged, RunInterrupted, make_engine
-from sph.output import check_free_space, new_run_folder, write_npz, write_vti, write_vtu
-from sph.scene import Scene, SceneError, with_changes
-from sph.state import State, make_state
-from sph.timestep import check_fixed_dt, stable_dt
-from sph.watchdog import Failure, check_state, check_time_step, likely_cause
-
-
-@dataclass
-class Snapshot:
-    """One output: arrays ordered by particle id (so that engines can be compared one to one)."""
-    t: float
-    step: int
-    id: np.ndarray
-    x: np.ndarray
-    v: np.ndarray
-    m: np.ndarray
-    rho: np.ndarray
-    p: np.ndarray
-    is_wall: np.ndarray
-
-    def arrays(self) -> dict[str, np.ndarray]:
-        return {"t": np.array(self.t), "step": np.array(self.step), "id": self.id, "x": self.x,
-                "v": self.v, "m": self.m, "rho": self.rho, "p": self.p, "is_wall": self.is_wall}
-
-
-@dataclass
-class RunResult:
-    scene: Scene
-    engine: str
-    snapshots: list[Snapshot]
-    records: list[dict]
-    state: State
-    wall_time: float
-    steps: int
-    folder: Path | None = None
-    status: str = "complete"  # or "diverged" (the watchdog stopped it), "interrupted" (a signal)
-    failure: Failure | None = None
-    summary: dict = field(default_factory=dict)
-
-    @property
-    def diagnostics(self) -> dict[str, np.ndarray]:
-        """Every diagnostic as an array over output times (momentum as (outputs, d))."""
-        return {k: np.array([r[k] for r in self.records]) for k in self.records[0]}
+from sph.core.protocol import RunDiverged, RunInterrupted
+from sph.core.scene import Scene, SceneError, with_changes
+from sph.core.state import State, make_state
+from sph.core.timestep import check_fixed_dt, stable_dt
+from sph.driver.checkpoint import load_checkpoint, save_checkpoint, write_scene
+from sph.driver.diagnostics import diagnostics, hydrostatic_check
+from sph.driver.engines import make_engine
+from sph.driver.output import check_free_space, new_run_folder, write_npz, write_vti, write_vtu
+from sph.driver.report import write_run_report
+from sph.driver.result import RunResult, Snapshot
+from sph.driver.watchdog import Failure, check_state, check_time_step, likely_cause
 
 
 def _max_norm(vectors: np.ndarray, where: np.ndarray) -> float:
@@ -344,7 +309,6 @@ class Run:
         if "hydrostatic_bottom_pressure" in self.records[-1]:
             result.summary["hydrostatic"] = settled_average(self.records, self.scene.scene.t_end)
         if self.folder is not None:
-            from sph.report import write_run_report
             write_run_report(result)
         return result
 

@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from sph.scene import Scene, SceneError
+from sph.core.scene import Scene, SceneError
 
 
 def stable_dt(scene: Scene, v_max: float, a_max: float) -> float:

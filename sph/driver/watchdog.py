@@ -1,4 +1,4 @@
-"""The watchdog: a cheap check after every step, and a diagnosis when it fails (DESIGN section 6).
+"""The watchdog: a cheap check after every step, and a diagnosis when it fails (docs/architecture.md, outputs).
 
 Weakly compressible SPH is designed for Mach <= 0.1 and density variations of a few per cent.
 A state far outside that is no longer physics, so the run stops at once and says why, rather
@@ -24,9 +24,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sph.scene import Scene
-from sph.state import State
-from sph.timestep import stable_dt
+from sph.core.scene import Scene
+from sph.core.state import State
+from sph.core.timestep import stable_dt
 
 SPEED_LIMIT = 1.0      # in units of c0
 DENSITY_LIMIT = 2.0    # max rho / rho0 over the fluid
@@ -111,7 +111,7 @@ def likely_cause(scene: Scene, good: State, failure: Failure, dt: float) -> str:
     v_max = math.sqrt(float(np.max(squared_speeds(good.v), where=fluid, initial=0.0)))
     g = scene.effects.gravity
     a_max = (math.sqrt(float(np.max(squared_speeds(good.a), where=fluid, initial=0.0))) if good.a is not None
-             else float(np.linalg.norm(g.g)) if g is not None else 0.0)  # as sph.run.time_step at t = 0
+             else float(np.linalg.norm(g.g)) if g is not None else 0.0)  # as sph.driver.run.time_step at t = 0
     bound = stable_dt(scene, v_max, a_max)
     if not isinstance(scene.time.dt, str) and dt > bound:
         return (f"dt too large: the fixed dt = {dt:.3g} s is above the stability bound {bound:.3g} s at the "

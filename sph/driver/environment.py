@@ -7,7 +7,7 @@ import platform
 import sys
 from importlib import metadata
 
-from sph.output import git_revision
+from sph.driver.output import git_revision
 
 
 def _cpu_model() -> str:
@@ -30,7 +30,7 @@ def environment() -> dict[str, object]:
         except metadata.PackageNotFoundError:
             versions[package] = None
     try:
-        import numba
+        import numba  # optional here: only the fast engine needs it, and it is heavy to import
         threads = numba.get_num_threads()
     except ImportError:
         threads = None

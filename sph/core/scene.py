@@ -1,4 +1,4 @@
-"""The scene: a TOML file validated into a tree of frozen dataclasses (DESIGN section 5).
+"""The scene: a TOML file validated into a tree of frozen dataclasses (docs/architecture.md).
 
 Every section below is a dataclass whose fields name the TOML keys, their types, defaults and
 allowed values. ``load_scene`` reads a file, applies ``--set`` overrides and validates the
@@ -15,14 +15,10 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from sph.expressions import check_expression
-from sph.schema import SceneError, as_table, build, in_range, non_negative, positive, spec
+from sph.core import registry
+from sph.core.expressions import check_expression
+from sph.core.schema import SceneError, as_table, build, in_range, non_negative, positive, spec
 
-KERNELS = ("gaussian", "cubic_spline", "wendland_c2", "wendland_c4")
-FORMULATIONS = ("lecture", "monaghan")
-INTEGRATORS = ("symplectic_euler", "leapfrog", "explicit_euler")
-VISCOSITY_MODELS = ("laplacian", "morris", "artificial")
-WALL_MODELS = ("dummy", "adami")
 MASS_RULES = ("rest_density", "volume")
 FORMATS = ("npz", "vtu", "vti")
 FACES = ("-x", "+x", "-y", "+y", "-z", "+z")
@@ -47,8 +43,8 @@ class SceneInfo:
 class Discretisation:
     dx: float = spec(check=positive, doc="initial particle spacing [m]")
     h_over_dx: float = spec(1.3, check=in_range(0.5, 4.0), doc="smoothing length h = h_over_dx * dx")
-    kernel: str = spec("wendland_c2", choices=KERNELS)
-    formulation: str = spec("lecture", choices=FORMULATIONS)
+    kernel: str = spec("wendland_c2", choices=tuple(registry.KERNELS))
+    formulation: str = spec("lecture", choices=tuple(registry.FORMULATIONS))
     q_max: float = spec(3.0, check=in_range(1.0, 6.0), doc="gaussian truncation radius in units of h")
 
     @property
@@ -58,12 +54,12 @@ class Discretisation:
     @property
     def support(self) -> float:
         """Kernel support radius: q_max h for the gaussian, 2 h for the compact kernels."""
-        return (self.q_max if self.kernel == "gaussian" else 2.0) * self.h
+        return registry.support(self.kernel, self.h, self.q_max)
 
 
 @dataclass(frozen=True)
 class Time:
-    integrator: str = spec("symplectic_euler", choices=INTEGRATORS)
+    integrator: str = spec("symplectic_euler", choices=tuple(registry.INTEGRATORS))
     dt: float | str = spec("auto", doc='a fixed step [s] or "auto"')
     cfl: float = spec(1.0, check=in_range(0.0, 1.0, lo_open=True),
                       doc="safety factor on the stability bound of the time step")
@@ -141,7 +137,7 @@ class Container:
 
 @dataclass(frozen=True)
 class Walls:
-    model: str = spec("dummy", choices=WALL_MODELS)
+    model: str = spec("dummy", choices=tuple(registry.WALL_MODELS))
     layers: int | None = spec(None, check=positive, doc="default: enough to fill the kernel support")
     container: Container | None = spec(None)
     block: tuple[Block, ...] = spec((), doc="lattice blocks of wall particles")
@@ -172,18 +168,19 @@ class Pressure:
 
 @dataclass(frozen=True)
 class Viscosity:
-    model: str = spec("laplacian", choices=VISCOSITY_MODELS)
+    model: str = spec("laplacian", choices=tuple(registry.VISCOSITY_MODELS))
     mu: float | None = spec(None, check=non_negative, doc="dynamic viscosity [Pa s] (laplacian, morris)")
     alpha: float | None = spec(None, check=non_negative, doc="Monaghan's alpha (artificial)")
 
     def validate(self, path: str) -> None:
-        if self.model in ("laplacian", "morris") and self.mu is None:
-            raise SceneError(f"{path}.mu", f"the {self.model} model needs mu (dynamic viscosity, Pa s)")
-        if self.model == "artificial" and self.alpha is None:
-            raise SceneError(f"{path}.alpha", "the artificial model needs alpha")
-        unused = "alpha" if self.model != "artificial" else "mu"
-        if getattr(self, unused) is not None:
-            raise SceneError(f"{path}.{unused}", f"not used by the {self.model} model")
+        needs = registry.VISCOSITY_MODELS[self.model].needs
+        what = {"mu": "mu (dynamic viscosity, Pa s)", "alpha": "alpha"}
+        for key in needs:
+            if getattr(self, key) is None:
+                raise SceneError(f"{path}.{key}", f"the {self.model} model needs {what[key]}")
+        for key in what:
+            if key not in needs and getattr(self, key) is not None:
+                raise SceneError(f"{path}.{key}", f"not used by the {self.model} model")
 
 
 @dataclass(frozen=True)
@@ -195,7 +192,7 @@ class Effects:
     @property
     def active(self) -> tuple[str, ...]:
         """The names of the effects the scene switches on, in the order they are computed."""
-        return tuple(n for n in ("gravity", "pressure", "viscosity") if getattr(self, n) is not None)
+        return tuple(n for n in registry.EFFECTS if getattr(self, n) is not None)
 
 
 @dataclass(frozen=True)
@@ -290,7 +287,8 @@ class Scene:
         if self.effects.gravity is not None:
             _require_dim("effects.gravity", "g", self.effects.gravity.g, d)
         visc = self.effects.viscosity
-        if visc is not None and visc.model == "artificial" and self.effects.pressure is None:
+        if visc is not None and "pressure" in registry.VISCOSITY_MODELS[visc.model].needs_effects \
+                and self.effects.pressure is None:
             raise SceneError("effects.viscosity.model", "the artificial viscosity scales with the sound "
                              "speed: it needs [effects.pressure] (c0 or k)")
         grid = self.output.grid
@@ -361,6 +359,17 @@ def _set_key(table: dict, dotted: str, raw: str) -> None:
             items[int(index)] = value
         else:
             node = items[int(index)]
+
+
+def parse_overrides(items: list[str]) -> dict[str, str]:
+    """``--set KEY=VALUE`` arguments as {KEY: VALUE} (the values are parsed by parse_scene)."""
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise SceneError("--set", f"expected KEY=VALUE (e.g. discretisation.dx=0.01), got {item!r}")
+        out[key.strip()] = value.strip()
+    return out
 
 
 def parse_scene(table: dict, overrides: dict[str, str] | None = None, source: str = "") -> Scene:

@@ -3,16 +3,14 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-from sph.environment import environment
-from sph.output import atomic_path, write_json, write_text
-from sph.scene import Scene, scene_table
-
-if TYPE_CHECKING:
-    from sph.run import RunResult
+from sph.core.scene import Scene, scene_table
+from sph.driver.environment import environment
+from sph.driver.output import atomic_path, write_json, write_text
+from sph.driver.plotting import pyplot
+from sph.driver.result import RunResult
 
 
 def flatten(table: dict, prefix: str = "") -> list[tuple[str, object]]:
@@ -57,11 +55,9 @@ def _save(fig, path: Path) -> None:
         fig.savefig(tmp, dpi=110, format="png")
 
 
-def plot_run(result: "RunResult", figures: Path) -> list[str]:
+def plot_run(result: RunResult, figures: Path) -> list[str]:
     """Energy, density error and speed against time; final particles coloured by pressure."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     d = result.diagnostics
     names = []
@@ -122,7 +118,7 @@ def environment_lines(env: dict) -> list[str]:
             + [f"| {k} | {str(v).replace('|', chr(92) + '|')} |" for k, v in flatten(env)])
 
 
-def status_lines(result: "RunResult") -> list[str]:
+def status_lines(result: RunResult) -> list[str]:
     """Why a run ended early: the watchdog's diagnosis, or the signal and how to continue."""
     if result.status == "diverged" and result.failure is not None:
         f = result.failure
@@ -141,7 +137,7 @@ def status_lines(result: "RunResult") -> list[str]:
     return []
 
 
-def write_run_report(result: "RunResult") -> None:
+def write_run_report(result: RunResult) -> None:
     """report.md, metrics.json and figures/ into the run's folder."""
     folder = result.folder
     scene = result.scene
