@@ -31,6 +31,12 @@ def _require_dim(path: str, name: str, vector: tuple | None, dim: int) -> None:
                          f"needs {dim} components for a {dim}-D scene, got {len(vector)}")
 
 
+def _require_box(path: str, lower: tuple, upper: tuple) -> None:
+    for a, (lo, hi) in enumerate(zip(lower, upper)):
+        if not hi > lo:
+            raise SceneError(f"{path}.upper", f"must exceed lower on axis {AXES[a]}: {hi} <= {lo}")
+
+
 @dataclass(frozen=True)
 class SceneInfo:
     name: str = spec()
@@ -79,9 +85,7 @@ class Domain:
     periodic: tuple[bool, ...] | None = spec(None, doc="per axis; default: none periodic")
 
     def validate(self, path: str) -> None:
-        for a, (lo, hi) in enumerate(zip(self.lower, self.upper)):
-            if not hi > lo:
-                raise SceneError(f"{path}.upper", f"must exceed lower on axis {AXES[a]}: {hi} <= {lo}")
+        _require_box(path, self.lower, self.upper)
 
 
 @dataclass(frozen=True)
@@ -95,9 +99,7 @@ class Block:
                              "under gravity (fluid blocks only), instead of uniform and at p = 0")
 
     def validate(self, path: str) -> None:
-        for a, (lo, hi) in enumerate(zip(self.lower, self.upper)):
-            if not hi > lo:
-                raise SceneError(f"{path}.upper", f"must exceed lower on axis {AXES[a]}: {hi} <= {lo}")
+        _require_box(path, self.lower, self.upper)
         for k, comp in enumerate(self.velocity or ()):
             if isinstance(comp, str):
                 message = check_expression(comp)
@@ -130,9 +132,7 @@ class Container:
     open: tuple[str, ...] = spec((), choices=FACES, doc='faces without a wall, e.g. ["+y"]')
 
     def validate(self, path: str) -> None:
-        for a, (lo, hi) in enumerate(zip(self.lower, self.upper)):
-            if not hi > lo:
-                raise SceneError(f"{path}.upper", f"must exceed lower on axis {AXES[a]}: {hi} <= {lo}")
+        _require_box(path, self.lower, self.upper)
 
 
 @dataclass(frozen=True)
