@@ -300,3 +300,24 @@ def test_a_diverging_run_stops_with_status_3(tmp_path: Path, capsys) -> None:
     err = capsys.readouterr().err
     assert code == 3, err
     assert err.startswith("sph: error:") and "diverged at step" in err and "Traceback" not in err
+
+
+def test_the_readme_scripting_api_and_the_names_that_moved(tmp_path: Path) -> None:
+    """sph.load_scene, sph.simulate, sph.make_state and sph.make_engine work as the README shows;
+    the modules that moved into layers still answer at their old names, with a warning saying where."""
+    import warnings
+
+    scene = sph.load_scene(write_scene(tmp_path, TINY), {"scene.t_end": "0.001"})
+    result = sph.simulate(scene, engine="fast")
+    assert result.diagnostics["t"][-1] == pytest.approx(0.001, rel=0.2)
+    state = sph.make_state(scene)
+    ev = sph.make_engine("reference", scene).evaluate(state)
+    assert ev.rho.shape == (state.n,)
+    with pytest.warns(DeprecationWarning, match="sph.driver.engines"):
+        old = sph.engines
+    assert old.make_engine is sph.make_engine
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert sph.simulate is sph.driver.run.simulate  # the new names do not warn
+    with pytest.raises(AttributeError):
+        sph.no_such_name
