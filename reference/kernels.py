@@ -30,7 +30,11 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.special import gammaincc
 
-KERNELS: tuple[str, ...] = ("gaussian", "cubic_spline", "wendland_c2", "wendland_c4")
+from sph.core import registry
+
+# The kernel names, constants C_d and support rule are the registry's (sph.core.registry.KERNELS);
+# this file adds the shape functions w, w'/q and w'' of each.
+KERNELS: tuple[str, ...] = tuple(registry.KERNELS)
 
 # A shape function maps (q, dim) to (w(q), w'(q)/q, w''(q)); values beyond the
 # support are masked to zero by the caller.
@@ -89,13 +93,9 @@ def _wendland_c4(q: np.ndarray, dim: int) -> _Shapes:
     )
 
 
-# name -> (shape function, {d: C_d}), with sigma_d = C_d / h^d (docs/physics.md).
-_TABLE: dict[str, tuple[Callable[[np.ndarray, int], _Shapes], dict[int, float]]] = {
-    "gaussian": (_gaussian, {1: np.pi**-0.5, 2: 1.0 / np.pi, 3: np.pi**-1.5}),
-    "cubic_spline": (_cubic_spline, {1: 2.0 / 3.0, 2: 10.0 / (7.0 * np.pi), 3: 1.0 / np.pi}),
-    "wendland_c2": (_wendland_c2, {1: 5.0 / 8.0, 2: 7.0 / (4.0 * np.pi), 3: 21.0 / (16.0 * np.pi)}),
-    "wendland_c4": (_wendland_c4, {1: 3.0 / 4.0, 2: 9.0 / (4.0 * np.pi), 3: 495.0 / (256.0 * np.pi)}),
-}
+# the shape function of each kernel of sph.core.registry.KERNELS, named after it (_gaussian for "gaussian")
+_SHAPES: dict[str, Callable[[np.ndarray, int], _Shapes]] = {name: globals()[f"_{name}"] for name in KERNELS
+                                                            if f"_{name}" in globals()}
 
 
 @dataclass(frozen=True)
@@ -113,8 +113,8 @@ class Kernel:
     q_max: float = 3.0
 
     def __post_init__(self) -> None:
-        if self.name not in _TABLE:
-            raise ValueError(f"unknown kernel {self.name!r}; allowed: {', '.join(KERNELS)}")
+        if self.name not in _SHAPES:
+            raise ValueError(f"unknown kernel {self.name!r}; allowed: {', '.join(_SHAPES)}")
         integral_dim = isinstance(self.dim, (int, np.integer)) and not isinstance(self.dim, bool)
         if not integral_dim or self.dim not in (1, 2, 3):
             raise ValueError(f"kernel dim must be 1, 2 or 3, got {self.dim!r}")
@@ -125,8 +125,8 @@ class Kernel:
 
     @property
     def _q_support(self) -> float:
-        """Support radius in units of h: q_max for the Gaussian, 2 otherwise."""
-        return self.q_max if self.name == "gaussian" else 2.0
+        """Support radius in units of h, by the registry's rule: q_max for the Gaussian, 2 otherwise."""
+        return registry.KERNELS[self.name].support_q(self.q_max)
 
     @property
     def support(self) -> float:
@@ -134,15 +134,15 @@ class Kernel:
         return self._q_support * self.h
 
     def _shapes(self, r: np.ndarray | float) -> tuple[_Shapes, float]:
-        """(w, w'/q, w'') at q = r/h, zero for q >= q_support, and C_d."""
-        shape, norm = _TABLE[self.name]
+        """(w, w'/q, w'') at q = r/h, zero for q >= q_support, and C_d (the registry's constant)."""
+        shape = _SHAPES[self.name]
         r = np.asarray(r, dtype=float)
         q = r / self.h
         # Zero where either r >= support or q >= q_support (the two can differ by one rounding).
         inside = (r < self.support) & (q < self._q_support)
         qc = np.minimum(q, self._q_support)  # no overflow in the discarded values far outside
         w, w_q, w2 = (np.where(inside, f, 0.0) for f in shape(qc, self.dim))
-        return (w, w_q, w2), norm[self.dim]
+        return (w, w_q, w2), registry.KERNELS[self.name].normalisation[self.dim - 1]
 
     def W(self, r: np.ndarray | float) -> np.ndarray:
         """Kernel value W(r) = C_d/h^d w(q)."""
