@@ -10,7 +10,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from sph.core.scene import Pressure
+from sph.reference.eos import tait_density
 from sph.reference.pairs import Pairs
+
+
+def at_rest(is_wall: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """The velocities with every wall particle's set to zero: the walls do not move (both models)."""
+    return np.where(is_wall[:, None], 0.0, v)
 
 
 def adami_walls(pairs: Pairs, is_wall: np.ndarray, rho: np.ndarray, p: np.ndarray,
@@ -34,3 +41,22 @@ def adami_walls(pairs: Pairs, is_wall: np.ndarray, rho: np.ndarray, p: np.ndarra
     p_out[is_wall] = np.where(wall, p_wall, 0.0)[is_wall]
     v_out[is_wall] = np.where(wall[:, None], v_wall, 0.0)[is_wall]
     return p_out, v_out
+
+
+def adami_model(pairs: Pairs, is_wall: np.ndarray, rho: np.ndarray, p: np.ndarray, v: np.ndarray,
+                g: np.ndarray, pressure: Pressure | None, rho0: float, k: float
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The Adami model on the wall particles: (rho, p, v) for all particles, the fluid's unchanged.
+
+    The no-slip velocities and the extrapolated pressures of ``adami_walls``; the pressures clamped at
+    0 where the fluid's are (clamp_negative), and the wall densities from the inverse EOS,
+    rho_w = rho0 ((p_w - p_background)/k + 1)^(1/gamma). Without a pressure effect p stays 0 (no
+    hydrostatic term either) and rho the summation density; only the velocities are set.
+    """
+    p_adami, v = adami_walls(pairs, is_wall, rho, p, v, g)
+    if pressure is None:
+        return rho, p, v
+    if pressure.clamp_negative:
+        p_adami = np.maximum(p_adami, 0.0)
+    rho = np.where(is_wall, tait_density(p_adami, rho0, k, pressure.gamma, pressure.background), rho)
+    return rho, p_adami, v
