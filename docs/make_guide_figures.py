@@ -32,7 +32,7 @@ from sph.reference import forces  # noqa: E402
 from sph.reference.density import summation_density  # noqa: E402
 from sph.reference.forces import Fields  # noqa: E402
 from sph.reference.kernels import KERNELS, make_kernel  # noqa: E402
-from sph.reference.pairs import Pairs  # noqa: E402
+from sph.reference.pairs import find_pairs  # noqa: E402
 from sph.verification.case import Context, single_thread  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -78,10 +78,10 @@ def kernels_figure() -> None:
             scene, state = _periodic_lattice(n_side, 0.0, kernel, hdx, "volume")
             box = np.array([1.0, 1.0])
             k = make_kernel(kernel, 2, scene.discretisation.h, scene.discretisation.q_max)
-            rho = summation_density(Pairs(state.x, k, box), state.m)
+            rho = summation_density(find_pairs(state.x, k, box), state.m)
             results[kernel]["S0"].append(abs(rho.mean() / 1000.0 - 1))
             scene, state = _periodic_lattice(n_side, jitter, kernel, hdx, "rest_density")
-            pairs = Pairs(state.x, k, box)
+            pairs = find_pairs(state.x, k, box)
             rho = summation_density(pairs, state.m)
             results[kernel]["rho"].append(float(np.sqrt(np.mean((rho / 1000.0 - 1) ** 2))))
             p = amplitude * np.sin(2 * np.pi * state.x[:, 0])

@@ -29,35 +29,22 @@ def minimum_image(dx: np.ndarray, box: np.ndarray | None, axis: int) -> np.ndarr
 class Pairs:
     """Ordered pairs (i, j), i != j, with r_ij = |x_i - x_j| < support; both (i, j) and (j, i) appear.
 
-    ``dx`` is x_i - x_j (minimum image), ``r`` its length. Kernel values are computed on first use
-    only, so a term that a scene does not call for costs nothing (e.g. lapW without viscosity).
+    ``dx`` is x_i - x_j (minimum image), ``r`` its length, ``n`` the number of particles. Kernel
+    values are computed on first use only, so a term that a scene does not call for costs nothing
+    (e.g. lapW without viscosity). ``find_pairs`` finds them; ``subset`` keeps some of them.
     """
 
-    def __init__(self, x: np.ndarray, kernel: Kernel, box: np.ndarray | None = None,
-                 chunk_bytes: int = CHUNK_BYTES):
-        n, d = x.shape
-        self.n = n
-        self.kernel = kernel
-        rows = max(1, chunk_bytes // (8 * max(n, 1) * 3))
-        cutoff2 = kernel.support**2
-        found_i, found_j = [np.zeros(0, np.intp)], [np.zeros(0, np.intp)]  # n = 0: no pairs
-        for start in range(0, n, rows):  # rows [start, stop) of the n x n distance matrix
-            stop = min(n, start + rows)
-            r2 = np.zeros((stop - start, n))
-            for k in range(d):
-                dx_k = minimum_image(x[start:stop, k, None] - x[None, :, k], box, k)
-                r2 += dx_k * dx_k
-            r2[np.arange(stop - start), np.arange(start, stop)] = np.inf  # no self pair
-            i, j = np.nonzero(r2 < cutoff2)
-            found_i.append(i + start)
-            found_j.append(j)
-        self.i = np.concatenate(found_i)
-        self.j = np.concatenate(found_j)
-        self.dx = np.stack([minimum_image(x[self.i, k] - x[self.j, k], box, k) for k in range(d)], axis=1)
-        self.r = np.sqrt(np.einsum("pk,pk->p", self.dx, self.dx))
+    def __init__(self, n: int, kernel: Kernel, i: np.ndarray, j: np.ndarray, dx: np.ndarray, r: np.ndarray):
+        self.n, self.kernel = n, kernel
+        self.i, self.j, self.dx, self.r = i, j, dx, r
 
     def __len__(self) -> int:
         return len(self.i)
+
+    def subset(self, keep: np.ndarray) -> Pairs:
+        """The pairs selected by ``keep`` (a mask or indices), e.g. those of one particle with its wall
+        neighbours; the force terms take them like all pairs (sums over the kept pairs only)."""
+        return Pairs(self.n, self.kernel, self.i[keep], self.j[keep], self.dx[keep], self.r[keep])
 
     @cached_property
     def W(self) -> np.ndarray:
@@ -79,3 +66,29 @@ class Pairs:
             return np.bincount(self.i, weights=values, minlength=self.n)
         return np.stack([np.bincount(self.i, weights=values[:, k], minlength=self.n)
                          for k in range(values.shape[1])], axis=1)
+
+
+def find_pairs(x: np.ndarray, kernel: Kernel, box: np.ndarray | None = None,
+               chunk_bytes: int = CHUNK_BYTES) -> Pairs:
+    """Every pair of the positions ``x`` (n, d) closer than the kernel's support, by brute force.
+
+    The n x n distance matrix is searched ``rows`` rows at a time, so that one chunk takes about
+    ``chunk_bytes``; ``box`` holds the periods of the periodic axes (minimum image), as in ``minimum_image``.
+    """
+    n, d = x.shape
+    rows = max(1, chunk_bytes // (8 * max(n, 1) * 3))
+    cutoff2 = kernel.support**2
+    found_i, found_j = [np.zeros(0, np.intp)], [np.zeros(0, np.intp)]  # n = 0: no pairs
+    for start in range(0, n, rows):  # rows [start, stop) of the n x n distance matrix
+        stop = min(n, start + rows)
+        r2 = np.zeros((stop - start, n))
+        for k in range(d):
+            dx_k = minimum_image(x[start:stop, k, None] - x[None, :, k], box, k)
+            r2 += dx_k * dx_k
+        r2[np.arange(stop - start), np.arange(start, stop)] = np.inf  # no self pair
+        i, j = np.nonzero(r2 < cutoff2)
+        found_i.append(i + start)
+        found_j.append(j)
+    i, j = np.concatenate(found_i), np.concatenate(found_j)
+    dx = np.stack([minimum_image(x[i, k] - x[j, k], box, k) for k in range(d)], axis=1)
+    return Pairs(n, kernel, i, j, dx, np.sqrt(np.einsum("pk,pk->p", dx, dx)))

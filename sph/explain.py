@@ -6,10 +6,12 @@ neighbours and its density sum (1), its pressure (2), every force term as an acc
 into the parts from fluid and from wall neighbours and pair by pair (3), the velocity and position
 update of the scene's integrator (4, 5) and the interpolated velocity at its new position (6).
 
-Nothing here re-implements the physics: the pieces come from the reference engine's own functions
-(its force terms called on the pairs of one particle, ``tait_pressure``, its integrator), and every
-piece is checked against the engine: the density sum against ``evaluate``, the terms' sum against
-its acceleration, the hand-made update against ``step``. See docs/guide.md.
+Nothing here re-implements the physics: the pieces come from the reference engine's own steps
+(``find_pairs``, ``density_and_pressure``, ``walls``, ``accelerations`` called on all pairs, on the
+pairs of one particle and on single pairs; ``tait_pressure``; the scene's integrator, run on a copy
+of the state, reporting each update it makes), and every piece is checked against the engine: the
+density sum against ``evaluate``, the terms' sum against its acceleration, the integrator's last
+updates against ``step``. See docs/guide.md.
 """
 
 from __future__ import annotations
@@ -17,7 +19,6 @@ from __future__ import annotations
 import argparse
 import math
 from dataclasses import dataclass, field
-from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -27,7 +28,7 @@ from sph.core.scene import Scene, load_scene, parse_overrides
 from sph.core.state import State, make_state
 from sph.core.timestep import check_fixed_dt
 from sph.driver.run import time_step
-from sph.reference.engine import ReferenceEngine
+from sph.reference.engine import ReferenceEngine, Term
 from sph.reference.eos import tait_pressure
 from sph.reference.forces import Fields
 from sph.reference.pairs import Pairs
@@ -98,51 +99,11 @@ def shrink(path: str | Path, particles: int = DEFAULT_PARTICLES,
 
 # ---- one step, piece by piece --------------------------------------------------------------------
 
-def _pairs_of(pairs: Pairs, keep: np.ndarray) -> Pairs:
-    """The subset ``keep`` of the pairs, as a Pairs object the force terms accept (kernel values recomputed)."""
-    sub = object.__new__(Pairs)
-    sub.n, sub.kernel = pairs.n, pairs.kernel
-    sub.i, sub.j, sub.dx, sub.r = pairs.i[keep], pairs.j[keep], pairs.dx[keep], pairs.r[keep]
-    return sub
-
-
-def _evaluate_keeping_inputs(engine: ReferenceEngine, state: State):
-    """``engine.evaluate(state)``, also returning the Pairs and Fields its force terms were called with.
-
-    The terms see wall particles as the wall model sets them (Adami pressures, densities and
-    no-slip velocities), so the fields are taken from the engine's own call, not rebuilt here.
-    """
-    seen: dict = {}
-
-    def keeping(term):
-        def call(pairs, fields):
-            seen["pairs"], seen["fields"] = pairs, fields
-            return term(pairs, fields)
-        return call
-
-    terms = engine.terms
-    engine.terms = {name: keeping(term) for name, term in terms.items()}
-    try:
-        ev = engine.evaluate(state)
-    finally:
-        engine.terms = terms
-    if not seen:  # a scene without any force term
-        v = np.where(state.is_wall[:, None], 0.0, state.v)
-        seen = {"pairs": engine.pairs(state), "fields": Fields(state.m, ev.rho, ev.p, v)}
-    return ev, seen["pairs"], seen["fields"]
-
-
-def _where(term) -> str:
-    """'reference/forces.py: pressure_lecture' for a term function (or a partial of one)."""
-    func = term.func if isinstance(term, partial) else term
+def _where(term: Term) -> str:
+    """'reference/forces.py: pressure_lecture' for a term (its function is a partial of that one)."""
+    func = term.function.func
     folder = func.__module__.removeprefix("sph.")  # sph.reference is the checkout's reference/ folder
     return f"{folder.replace('.', '/')}.py: {func.__name__}"
-
-
-def _formula(term) -> str:
-    """The first line of the term function's docstring: its equation in the lecture's notation."""
-    func = term.func if isinstance(term, partial) else term
-    return (func.__doc__ or "").strip().splitlines()[0]
 
 
 @dataclass
@@ -186,8 +147,7 @@ class Explanation:
     term_engine: dict[str, np.ndarray]
     a_sum: np.ndarray
     a_engine: np.ndarray
-    a_kick: np.ndarray                # the acceleration the integrator's (first) kick uses
-    update: list[tuple[str, np.ndarray, str]]  # (equation, value, unit), in the integrator's order
+    update: list[tuple[str, np.ndarray, str]]  # (equation, value, unit) as the integrator made them
     x_new: np.ndarray
     v_new: np.ndarray
     x_engine: np.ndarray
@@ -231,61 +191,54 @@ def _choose(scene: Scene, state: State, particle: int | None) -> int:
     return particle
 
 
-def _neighbours(state: State, pairs: Pairs, fields: Fields, i: int, pair_terms: dict) -> list[Neighbour]:
-    """The neighbours j of particle i, nearest first, each with the pair's contribution to every pair term."""
+def _neighbours(engine: ReferenceEngine, state: State, pairs: Pairs, fields: Fields, i: int) -> list[Neighbour]:
+    """The neighbours j of particle i, nearest first, each with the pair's contribution to every pair
+    term: the engine's step 3 called on the single pair (i, j)."""
     mine = np.flatnonzero(pairs.i == i)
+    pair_terms = [term.name for term in engine.terms if term.pairwise]
     out = []
     for k in mine[np.argsort(pairs.r[mine], kind="stable")]:
         j = int(pairs.j[k])
-        one = _pairs_of(pairs, np.array([k]))
+        a_ij = engine.accelerations(pairs.subset(np.array([k])), fields)
         out.append(Neighbour(id=int(state.id[j]), wall=bool(state.is_wall[j]), r=float(pairs.r[k]),
                              W=float(pairs.W[k]), gradW=float(np.linalg.norm(pairs.gradW[k])),
                              m=float(state.m[j]), rho=float(fields.rho[j]), p=float(fields.p[j]),
-                             terms={name: term(one, fields)[i] for name, term in pair_terms.items()}))
+                             terms={name: a_ij[name][i] for name in pair_terms}))
     return out
 
 
 def _terms_by_kind(engine: ReferenceEngine, state: State, pairs: Pairs, fields: Fields,
                    i: int) -> dict[str, dict[str, np.ndarray]]:
-    """Each force term at particle i: gravity whole, the pair terms from fluid and from wall neighbours."""
+    """Each force term at particle i: a body force whole, the pair terms from fluid and from wall
+    neighbours (the engine's step 3 called on all pairs, and on the pairs of i with each kind)."""
     mine = pairs.i == i
-    terms: dict[str, dict[str, np.ndarray]] = {}
-    for name, term in engine.terms.items():
-        if name == "gravity":  # a body force: no pairs
-            terms[name] = {"all": term(pairs, fields)[i]}
-            continue
-        terms[name] = {}
-        for part, kind in (("fluid", ~state.is_wall[pairs.j]), ("walls", state.is_wall[pairs.j])):
-            if np.any(mine & kind):
-                terms[name][part] = term(_pairs_of(pairs, mine & kind), fields)[i]
-    return terms
+    whole = engine.accelerations(pairs, fields)
+    parts = {part: engine.accelerations(pairs.subset(mine & kind), fields)
+             for part, kind in (("fluid", ~state.is_wall[pairs.j]), ("walls", state.is_wall[pairs.j]))
+             if np.any(mine & kind)}
+    return {term.name: ({part: a[term.name][i] for part, a in parts.items()} if term.pairwise
+                        else {"all": whole[term.name][i]})
+            for term in engine.terms}
 
 
-def _update_by_hand(engine: ReferenceEngine, integrator: str, x0: np.ndarray, v0: np.ndarray, dt: float,
-                    a_kick: np.ndarray, a_next: np.ndarray | None):
-    """Steps 4-5 for one particle as the integrator writes them: (x_new, v_new, [(equation, value, unit)])."""
-    wrap = lambda x: engine.wrap(x[None, :].copy())[0]  # noqa: E731  (periodic axes)
-    if integrator == "symplectic_euler":
-        v_new = v0 + dt * a_kick
-        x_new = wrap(x0 + dt * v_new)
-        return x_new, v_new, [("v_i^(n+1) = v_i^n + dt a_i^n", v_new, "m/s"),
-                              ("x_i^(n+1) = x_i^n + dt v_i^(n+1)", x_new, "m")]
-    if integrator == "explicit_euler":
-        x_new = wrap(x0 + dt * v0)
-        v_new = v0 + dt * a_kick
-        return x_new, v_new, [("x_i^(n+1) = x_i^n + dt v_i^n", x_new, "m"),
-                              ("v_i^(n+1) = v_i^n + dt a_i^n", v_new, "m/s")]
-    # leapfrog: kick, drift, the force at the new positions (the engine's), kick
-    v_half = v0 + 0.5 * dt * a_kick
-    x_new = wrap(x0 + dt * v_half)
-    v_new = v_half + 0.5 * dt * a_next
-    return x_new, v_new, [("v_i^(n+1/2) = v_i^n + dt/2 a_i^n", v_half, "m/s"),
-                          ("x_i^(n+1) = x_i^n + dt v_i^(n+1/2)", x_new, "m"),
-                          ("a_i^(n+1) = a(x^(n+1), v^(n+1/2)) (engine)", a_next, "m/s^2"),
-                          ("v_i^(n+1) = v_i^(n+1/2) + dt/2 a_i^(n+1)", v_new, "m/s")]
+def _traced_step(engine: ReferenceEngine, state: State, dt: float, pid: int):
+    """Steps 4-5: the scene's integrator (reference/integrate.py) run on a copy of the state, with every
+    update it makes at particle ``pid``: ([(equation, value, unit)], x_new, v_new), x_new and v_new
+    being its last position and velocity update."""
+    traced = state.copy()
+    k = _by_id(traced, pid)
+    update: list[tuple[str, np.ndarray, str]] = []
+    engine.integrator(traced, dt, engine.acceleration, engine.wrap,
+                      lambda equation, values, unit: update.append((equation, values[k].copy(), unit)))
+    last = {unit: value for _, value, unit in update}
+    if "m" not in last or "m/s" not in last:
+        raise ValueError(f"sph explain cannot take the integrator {engine.scene.time.integrator!r} apart: "
+                         "reference/integrate.py does not trace its position and velocity updates "
+                         "(trace(equation, values, unit) after each)")
+    return update, last["m"], last["m/s"]
 
 
-def _checks(e: Explanation, ev, pair_terms: dict) -> dict[str, float]:
+def _checks(e: Explanation, ev, pair_terms: list[str]) -> dict[str, float]:
     """Every printed piece against the engine, relative to the quantity's physical scale."""
     s = e.scene
     g = s.effects.gravity
@@ -328,9 +281,12 @@ def explain(path: str | Path, particles: int = DEFAULT_PARTICLES, step: int = 0,
     dt = time_step(scene, state)
     i = _by_id(state, pid)
 
-    ev, pairs, fields = _evaluate_keeping_inputs(engine, state)                  # steps 1-3, all particles
-    pair_terms = {name: term for name, term in engine.terms.items() if name != "gravity"}
-    neighbours = _neighbours(state, pairs, fields, i, pair_terms)
+    pairs = engine.find_pairs(state)                                             # steps 1-3, all particles,
+    rho, p = engine.density_and_pressure(pairs, state)                           # the engine's own steps
+    rho, p, v = engine.walls(pairs, state, rho, p)
+    fields = Fields(state.m, rho, p, v)
+    ev = engine.evaluate(state)                                                  # what the pieces must give
+    neighbours = _neighbours(engine, state, pairs, fields, i)
     W0 = float(engine.kernel.W(np.zeros(1))[0])
     rho_sum = state.m[i] * W0 + sum(nb.m * nb.W for nb in neighbours)            # step 1 by hand
     pressure = scene.effects.pressure
@@ -340,14 +296,10 @@ def explain(path: str | Path, particles: int = DEFAULT_PARTICLES, step: int = 0,
     terms = _terms_by_kind(engine, state, pairs, fields, i)                      # step 3
     a_sum = sum((piece for parts in terms.values() for piece in parts.values()), np.zeros(scene.dim))
 
-    after = state.copy()                                                         # steps 4-5: the engine's
+    update, x_new, v_new = _traced_step(engine, state, dt, pid)                  # steps 4-5
+    after = state.copy()                                                         # and the engine's step
     engine.step(after, dt)
     k = _by_id(after, pid)
-    integrator = scene.time.integrator
-    leapfrog_kept = integrator == "leapfrog" and state.a is not None  # its first kick reuses the last a
-    a_kick = (state.a if leapfrog_kept else ev.a)[i].copy()
-    x_new, v_new, update = _update_by_hand(engine, integrator, state.x[i].copy(), state.v[i].copy(), dt,
-                                           a_kick, after.a[k] if integrator == "leapfrog" else None)
     point = after.x[k][None, :]                                                  # step 6
     raw = engine.interpolate(after, point, shepard=False)
     shepard = engine.interpolate(after, point, shepard=True)
@@ -359,11 +311,11 @@ def explain(path: str | Path, particles: int = DEFAULT_PARTICLES, step: int = 0,
         v=state.v[i].copy(), m=float(state.m[i]), neighbours=neighbours, W0=W0, rho_sum=float(rho_sum),
         rho_engine=float(ev.rho[i]), p_eos=p_eos, p_engine=float(ev.p[i]), terms=terms,
         term_engine={name: ev.terms[name][i] for name in ev.terms}, a_sum=a_sum, a_engine=ev.a[i].copy(),
-        a_kick=a_kick, update=update, x_new=x_new, v_new=v_new, x_engine=after.x[k].copy(),
+        update=update, x_new=x_new, v_new=v_new, x_engine=after.x[k].copy(),
         v_engine=after.v[k].copy(), v_interpolated=raw["velocity"][0], v_shepard=shepard["velocity"][0],
         shepard=float(raw["shepard"][0]),
-        term_info={name: (_where(term), _formula(term)) for name, term in engine.terms.items()})
-    e.checks = _checks(e, ev, pair_terms)
+        term_info={term.name: (_where(term), term.formula) for term in engine.terms})
+    e.checks = _checks(e, ev, [term.name for term in engine.terms if term.pairwise])
     return e
 
 
@@ -412,7 +364,7 @@ def render(e: Explanation) -> str:
     add(f"  rho_i = {e.rho_sum:.10g} kg/m^3   (engine: {e.rho_engine:.10g}; rho_i/rho0 - 1 = "
         f"{e.rho_sum / fluid.rho0 - 1:+.4g})")
     if s.walls is not None and s.walls.model == "adami":
-        add("  (wall rho_j, p_j above are the Adami values the force terms use: reference/walls.py: adami_walls)")
+        add("  (wall rho_j, p_j above are the Adami values the force terms use: reference/walls.py: adami_model)")
     add("")
 
     pressure = s.effects.pressure
@@ -440,13 +392,13 @@ def render(e: Explanation) -> str:
             add(f"      {label:28} {_vec(value)} m/s^2")
         add(f"      {'term total':28} {_vec(e.term_engine[name])} m/s^2"
             + (f"   (force density rho_i a_i = {_vec(e.rho_engine * e.term_engine[name])} N/m^3)"
-               if name != "gravity" else ""))
+               if "all" not in parts else ""))  # a body force's density rho_i g says nothing new
     if not e.terms:
         add("  the scene names no effect: a_i = 0")
     add(f"  {'sum of the pieces':34} {_vec(e.a_sum)} m/s^2")
     add(f"  {'engine: ReferenceEngine.evaluate':34} {_vec(e.a_engine)} m/s^2   "
         f"(difference {np.max(np.abs(e.a_sum - e.a_engine)):.2g} m/s^2)")
-    pair_names = [name for name in e.terms if name != "gravity"]
+    pair_names = [name for name, parts in e.terms.items() if "all" not in parts]
     if pair_names:
         add("  pair by pair, a_ij: the term called on the single pair (i, j) [m/s^2]:")
         add(f"  {'j':>6} {'kind':5} " + " ".join(f"{name:>{14 * d}}" for name in pair_names))
@@ -455,11 +407,7 @@ def render(e: Explanation) -> str:
                 + " ".join(f"{_vec(nb.terms[name]):>{14 * d}}" for name in pair_names))
     add("")
 
-    integrator = s.time.integrator
-    add(f"Steps 4-5  velocity and position   [reference/integrate.py: {integrator}]")
-    if integrator == "leapfrog" and not np.allclose(e.a_kick, e.a_engine, rtol=0, atol=0):
-        add(f"  the first kick uses a_i^n kept from the previous step (evaluated at v^(n-1/2)): "
-            f"{_vec(e.a_kick)} m/s^2")
+    add(f"Steps 4-5  velocity and position   [reference/integrate.py: {s.time.integrator}]")
     for equation, value, unit in e.update:
         add(f"  {equation:48} = {_vec(value, 10 if unit == 'm' else 6)} {unit}")
     add(f"  engine: ReferenceEngine.step:  v = {_vec(e.v_engine)} m/s, x = {_vec(e.x_engine, 10)} m")

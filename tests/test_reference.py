@@ -20,7 +20,7 @@ from sph.reference.engine import ReferenceEngine, TooManyParticles
 from sph.reference.forces import Fields
 from sph.reference.interpolate import interpolate
 from sph.reference.kernels import make_kernel
-from sph.reference.pairs import Pairs
+from sph.reference.pairs import find_pairs
 from sph.reference.walls import adami_walls
 
 RHO0 = 1000.0
@@ -146,12 +146,12 @@ def random_particles(seed: int = 1, n_side: int = 6, jitter: float = 0.3):
 def two_particle_terms(term, x, m, rho, p, v, i, j, **kw):
     """The term evaluated on the 2-particle system {i, j} alone: (a_i, a_j) are the pair's shares."""
     sub = [i, j]
-    pairs = Pairs(x[sub], wendland())
+    pairs = find_pairs(x[sub], wendland())
     return term(pairs, Fields(m[sub], rho[sub], p[sub], v[sub]), **kw)
 
 
 def neighbour_pairs(x):
-    pairs = Pairs(x, wendland())
+    pairs = find_pairs(x, wendland())
     keep = pairs.i < pairs.j
     return list(zip(pairs.i[keep], pairs.j[keep]))
 
@@ -187,7 +187,7 @@ def test_pressure_pair_terms_are_antisymmetric_in_both_formulations():
     # The lecture's pair FORCES do not cancel with +-20 % volumes (drift of order |V_i - V_j| / V).
     assert drift_lec > 1e-3
     # The same, summed over the whole random set at once (all pairs in one evaluation).
-    all_pairs = Pairs(x, wendland())
+    all_pairs = find_pairs(x, wendland())
     fields = Fields(m, rho, p, v)
     a = forces.pressure_monaghan(all_pairs, fields)
     assert np.abs((m[:, None] * a).sum(0)).max() <= 1e-13 * (m[:, None] * np.abs(a)).sum()
@@ -356,7 +356,7 @@ def lattice_fields(p=None, v=None):
     fields = Fields(state.m, rho, np.zeros(n) if p is None else p(state.x),
                     np.zeros((n, 2)) if v is None else v(state.x))
     box = np.array([L, L])
-    return state, Pairs(state.x, wendland(), box), fields
+    return state, find_pairs(state.x, wendland(), box), fields
 
 
 def test_lecture_pressure_averaging_halves_the_force():
@@ -430,11 +430,11 @@ def test_gravity_alone_gives_a_equal_g_exactly():
 def test_periodic_pair_across_the_seam_is_half_a_spacing_apart():
     box = np.array([L, L])
     x = np.array([[0.2 * DX, 0.5 * L], [L - 0.3 * DX, 0.5 * L]])
-    pairs = Pairs(x, wendland(), box)
+    pairs = find_pairs(x, wendland(), box)
     assert len(pairs) == 2  # both (0, 1) and (1, 0)
     np.testing.assert_allclose(pairs.r, 0.5 * DX, rtol=1e-12)
     np.testing.assert_allclose(pairs.dx[pairs.i == 0][0], [0.5 * DX, 0.0], rtol=1e-12, atol=1e-15)
-    assert len(Pairs(x, wendland(), None)) == 0  # without periodicity they are L apart
+    assert len(find_pairs(x, wendland(), None)) == 0  # without periodicity they are L apart
     # through the engine: the pair across the seam has the density and pressure force of the same
     # pair 0.5 dx apart in the middle of the box (to round-off of x ~ L: 1e-12 relative)
     scene = sph.parse_scene(table(effects={"pressure": {"c0": 10.0}, "gravity": {"g": [0.0, 0.0]}}))
@@ -457,8 +457,8 @@ def test_periodic_pair_across_the_seam_is_half_a_spacing_apart():
 def test_chunked_pair_search_finds_the_same_pairs():
     x, *_ = random_particles(n_side=8)
     box = np.array([8 * DX, 8 * DX])
-    whole = Pairs(x, wendland(), box)
-    rows = Pairs(x, wendland(), box, chunk_bytes=8 * len(x) * 3 * 5)  # 5 rows a chunk
+    whole = find_pairs(x, wendland(), box)
+    rows = find_pairs(x, wendland(), box, chunk_bytes=8 * len(x) * 3 * 5)  # 5 rows a chunk
     assert len(whole) > 0
     key = lambda p: np.lexsort((p.j, p.i))  # noqa: E731
     for name in ("i", "j", "r"):
@@ -512,7 +512,7 @@ def test_dummy_walls_complete_the_density_sum_of_the_fluid_next_to_them():
     # without the walls' share, the layer next to the wall misses a large part of its support
     # (about the outer half-plane's kernel mass beyond dx/2: 21 % at h/dx = 1.3)
     fluid_only = state.x[state.fluid]
-    pairs = Pairs(fluid_only, wendland(), np.array([L, 0.0]))
+    pairs = find_pairs(fluid_only, wendland(), np.array([L, 0.0]))
     rho_alone = summation_density(pairs, state.m[state.fluid])
     assert np.min(rho_alone) < 0.85 * RHO0
 
@@ -540,7 +540,7 @@ def test_adami_extrapolates_an_exactly_hydrostatic_field_exactly():
     # the fluid particle. The Shepard average of equal summands is that value to round-off.
     g0, depth = 9.81, CHANNEL_H
     scene, state = channel(model="adami", top=False)
-    pairs = Pairs(state.x, wendland(), np.array([L, 0.0]))
+    pairs = find_pairs(state.x, wendland(), np.array([L, 0.0]))
     y = state.x[:, 1]
     rho = np.full(state.n, RHO0)
     p = np.where(state.is_wall, 0.0, RHO0 * g0 * (depth - y))
