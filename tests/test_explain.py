@@ -12,8 +12,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from sph.core.registry import INTEGRATORS
 from sph.core.schema import SceneError
-from sph.explain import add_parser, explain, shrink
+from sph.explain import add_parser, explain, render, shrink
+from sph.reference import integrate
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENES = sorted((ROOT / "scenes").glob("*.toml"))
@@ -77,6 +79,50 @@ def test_explicit_euler_and_hand_made_update():
     assert e.passed, e.checks
     np.testing.assert_array_equal(e.x_new, e.x + e.dt * e.v)
     np.testing.assert_array_equal(e.v_new, e.v + e.dt * e.a_engine)
+
+
+@pytest.mark.parametrize("integrator", list(INTEGRATORS))
+@pytest.mark.parametrize("scene", ["hydrostatic_2d", "taylor_green_2d"])
+def test_explain_explains_every_registered_integrator(integrator, scene):
+    """Every integrator of sph.core.registry is taken apart as itself, with all checks passing: at step 0
+    and at a later step (where leapfrog kicks with the acceleration kept from the step before); walls
+    and viscosity (hydrostatic_2d), periodic axes and leapfrog's own scene (taylor_green_2d)."""
+    for step in (0, 2):
+        e = explain(ROOT / "scenes" / f"{scene}.toml", particles=40, step=step, particle=0,
+                    overrides={"time.integrator": f'"{integrator}"'})
+        assert e.passed, e.checks
+        assert e.scene.time.integrator == integrator
+        text = render(e)
+        assert f"[reference/integrate.py: {integrator}]" in text and "FAIL" not in text
+        # the update is the integrator's own, ending in the engine's step
+        velocities = [value for _, value, unit in e.update if unit == "m/s"]
+        positions = [value for _, value, unit in e.update if unit == "m"]
+        assert velocities and positions
+        np.testing.assert_array_equal(velocities[-1], e.v_engine)
+        np.testing.assert_array_equal(positions[-1], e.x_engine)
+        for equation, _, _ in e.update:
+            assert equation in text
+
+
+def test_no_integrator_is_explained_as_another():
+    """The registered integrators print different updates (no silent fallback to one of them)."""
+    updates = {name: tuple(equation for equation, _, _ in explain(
+        ROOT / "scenes" / "hydrostatic_2d.toml", particles=30, step=1,
+        overrides={"time.integrator": f'"{name}"'}).update) for name in INTEGRATORS}
+    assert len(set(updates.values())) == len(INTEGRATORS), updates
+
+
+def test_an_integrator_that_reports_no_updates_is_refused_clearly(monkeypatch):
+    """An integrator that does not trace its updates cannot be explained: one clear error, not another's steps."""
+    real = integrate.INTEGRATORS["symplectic_euler"]
+
+    def silent(state, dt, acceleration, wrap, trace=integrate.untraced):
+        real(state, dt, acceleration, wrap)
+
+    monkeypatch.setitem(integrate.INTEGRATORS, "symplectic_euler", silent)
+    with pytest.raises(ValueError, match="cannot take the integrator 'symplectic_euler' apart") as info:
+        explain(ROOT / "scenes" / "hydrostatic_2d.toml", particles=30)
+    assert "\n" not in str(info.value)
 
 
 def test_default_particle_is_a_fluid_particle_near_the_centre():
