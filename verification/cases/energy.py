@@ -63,8 +63,9 @@ def _table(integrator: str) -> dict:
     }
 
 
-def _run(engine_name: str, integrator: str, dt: float, steps: int, every: int, stop: float = np.inf) -> dict:
-    """Steps at dt; the energy error and the kinetic energy every ``every`` steps."""
+def run_wave(engine_name: str, integrator: str, dt: float, steps: int, every: int, stop: float = np.inf) -> dict:
+    """The standing wave stepped at dt; the energy error and the kinetic energy every ``every`` steps
+    (also the integrator_order case's run)."""
     scene = sph.parse_scene(_table(integrator))
     state = sph.make_state(scene)
     engine = make_engine(engine_name, scene)
@@ -96,7 +97,7 @@ def _window_means(r: dict, last_step: int) -> tuple[float, float]:
     return float(e[s <= window].mean()), float(e[s > last_step - window].mean())
 
 
-def _mean_error(r: dict, until: float) -> float:
+def mean_error(r: dict, until: float) -> float:
     """Mean |dE|/E0 over samples with t <= until (the window common to dt and dt/2)."""
     t = r["step"] * r["dt"]
     return float(np.abs(r["error"][t <= until * (1 + 1e-12)]).mean())
@@ -160,17 +161,17 @@ def run(ctx: Context) -> Outcome:
     with single_thread():
         runs = {}
         for integrator in ("symplectic_euler", "leapfrog"):
-            runs[(integrator, False)] = _run(ctx.engine, integrator, dt, steps, SAMPLE)
+            runs[(integrator, False)] = run_wave(ctx.engine, integrator, dt, steps, SAMPLE)
             # dt/2 for as many steps: the first half of the time, at the same instants
-            runs[(integrator, True)] = _run(ctx.engine, integrator, dt / 2, steps, 2 * SAMPLE)
-        runs[("explicit_euler", False)] = _run(ctx.engine, "explicit_euler", dt, steps, 1, stop=BLOW_UP)
+            runs[(integrator, True)] = run_wave(ctx.engine, integrator, dt / 2, steps, 2 * SAMPLE)
+        runs[("explicit_euler", False)] = run_wave(ctx.engine, "explicit_euler", dt, steps, 1, stop=BLOW_UP)
 
     se, le, ee = runs[("symplectic_euler", False)], runs[("leapfrog", False)], runs[("explicit_euler", False)]
     omega = _omega(le)
     wdt = omega * dt
     half_time = 0.5 * steps * dt
-    order = {name: float(np.log2(_mean_error(runs[(name, False)], half_time)
-                                 / _mean_error(runs[(name, True)], half_time)))
+    order = {name: float(np.log2(mean_error(runs[(name, False)], half_time)
+                                 / mean_error(runs[(name, True)], half_time)))
              for name in ("symplectic_euler", "leapfrog")}
     se_first, se_last = _window_means(se, steps)
     le_first, le_last = _window_means(le, steps)

@@ -50,8 +50,8 @@ def energy_error(engine: str, integrator: str, dt: float, window: float = WINDOW
     every = max(1, round(energy.SAMPLE * DT0 / dt))
     steps = math.ceil(window / dt * (1 - 1e-9))
     with single_thread():
-        r = energy._run(engine, integrator, dt, steps, every)  # the energy case's runner and measure
-    return {"energy": energy._mean_error(r, window), "steps": steps, "particles": energy.N_SIDE**2}
+        r = energy.run_wave(engine, integrator, dt, steps, every)  # the energy case's runner and measure
+    return {"energy": energy.mean_error(r, window), "steps": steps, "particles": energy.N_SIDE**2}
 
 
 def plot(ctx: Context, rows: list[dict]) -> str:
