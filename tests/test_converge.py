@@ -10,7 +10,7 @@ import pytest
 
 from sph.verification import converge as cv
 from sph.verification import study
-from sph.verification.case import Context
+from sph.verification.case import Context, order_fit, pairwise_orders
 from sph.verification.cases import integrator_order
 from sph.verification.cases import kernel_convergence as kc
 
@@ -24,10 +24,10 @@ def _parser() -> argparse.ArgumentParser:
 
 def test_orders_of_synthetic_data():
     dx = np.array([0.1, 0.05, 0.025, 0.0125])
-    assert study.order_fit(dx, 3.0 * dx**2) == pytest.approx(2.0)
-    assert study.pairwise_orders(dx, 0.5 * dx) == pytest.approx([1.0, 1.0, 1.0])
+    assert order_fit(dx, 3.0 * dx**2) == pytest.approx(2.0)
+    assert pairwise_orders(dx, 0.5 * dx) == pytest.approx([1.0, 1.0, 1.0])
     e = 3.0 * dx**2 + 1e-4  # a floor: the pairwise orders fall
-    p = study.pairwise_orders(dx, e)
+    p = pairwise_orders(dx, e)
     assert p[0] > p[1] > p[2]
 
 
@@ -39,16 +39,16 @@ def test_kernel_approximation_is_second_order_on_a_regular_lattice(kernel, dim):
     ns = (16, 32, 64)
     errors = [kc.operator_errors(kernel, dim, n) for n in ns]
     for op in kc.CHECKED:
-        order = study.order_fit([1 / n for n in ns], [e[op] for e in errors])
+        order = order_fit([1 / n for n in ns], [e[op] for e in errors])
         assert abs(order - 2.0) <= 0.3, (op, order)
 
 
 def test_kernel_approximation_3d_and_the_floor_of_the_uncorrected_gradient():
     ns = (12, 24, 48)
     errors = [kc.operator_errors("wendland_c2", 3, n) for n in ns]
-    assert abs(study.order_fit([1 / n for n in ns], [e["value"] for e in errors]) - 2.0) <= 0.3
+    assert abs(order_fit([1 / n for n in ns], [e["value"] for e in errors]) - 2.0) <= 0.3
     # the uncorrected gradient keeps the lattice's first moment S1/S0 != I: it stalls (order well below 2)
-    pairwise = study.pairwise_orders([1 / n for n in ns], [e["gradient"] for e in errors])
+    pairwise = pairwise_orders([1 / n for n in ns], [e["gradient"] for e in errors])
     assert pairwise[-1] < 1.5
 
 
@@ -56,7 +56,7 @@ def test_laplacian_diverges_on_a_jittered_lattice():
     # Fatehi & Manzari (2011): disorder leaves a first moment ~ jitter / h, an error growing as 1/dx
     ns = (16, 32, 64)
     errors = [kc.operator_errors("wendland_c2", 2, n, jitter=kc.JITTER)["laplacian"] for n in ns]
-    assert abs(study.order_fit([1 / n for n in ns], errors) + 1.0) <= 0.3
+    assert abs(order_fit([1 / n for n in ns], errors) + 1.0) <= 0.3
 
 
 def test_too_coarse_a_lattice_is_refused():
@@ -69,7 +69,7 @@ def test_integrator_orders():
     dts = [integrator_order.DT0 / 2**k for k in range(3)]
     for integrator, (expected, _) in integrator_order.EXPECTED.items():
         errors = [integrator_order.energy_error("fast", integrator, dt)["energy"] for dt in dts]
-        assert abs(study.order_fit(dts, errors) - expected) <= 0.3, integrator
+        assert abs(order_fit(dts, errors) - expected) <= 0.3, integrator
 
 
 def test_verify_cases_pass_in_the_quick_profile(tmp_path):
@@ -158,7 +158,7 @@ def test_points_run_in_a_process_pool(tmp_path):
 
 @pytest.mark.slow
 def test_hydrostatic_falls_at_first_order_towards_a_floor(tmp_path):
-    # SIMULATION_EXPECTED: ~1 while the wall and surface layers dominate, then the fixed-h/dx floor
+    # hydrostatic.EXPECTED_ORDER: ~1 while the wall and surface layers dominate, then the fixed-h/dx floor
     _, metrics = cv.converge("hydrostatic", resolutions=[0.05, 0.025, 0.0125], h_sweep=False, workers=1,
                              out=tmp_path, log=lambda *a: None)
     p = next(s for s in metrics["resolution_sweep"] if s["error"] == "p_l2")["pairwise"]

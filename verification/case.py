@@ -1,17 +1,27 @@
-"""What a verification case is: checks (a figure against a bound), a table, figures, a summary.
+"""What a verification case is: checks (a figure against a bound), a table, figures, a summary;
+and the machinery the cases share with the studies (observed orders, a study point's overrides).
 
 A case module in ``verification/cases/`` defines ``NAME``, ``TITLE``, ``WHAT`` (what it checks, one
 paragraph) and ``run(ctx: Context) -> Outcome``. ``ctx.profile`` is "quick", "default" or "full";
 ``ctx.figures`` is the folder for its plots; ``ctx.engine`` the engine the physics cases use.
+
+A case that ``sph converge`` and ``sph cost`` sweep (verification/study.py) also defines ``ERRORS``
+(error name -> what it is), ``expected_order(point, error)`` from its module constant, and either
+``measure(point)`` (kernel and integrator cases) or ``scene_for(point)`` and ``measure(scene, result)``
+(simulated cases).
 """
 
 from __future__ import annotations
 
+import json
 import math
 import time
+from collections.abc import Iterable
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
+
+import numpy as np
 
 import sph
 from sph.driver.output import atomic_path
@@ -118,3 +128,29 @@ def timed_simulation(path, overrides: dict[str, str], engine: str):
     with single_thread():
         result = sph.simulate(scene, engine=engine)
     return scene, result, time.perf_counter() - start
+
+
+# ---- shared with the studies -------------------------------------------------------------------
+
+def order_fit(x: Iterable[float], error: Iterable[float]) -> float:
+    """Observed order: the least-squares slope of log(error) against log(x) (x = dx or dt)."""
+    return float(np.polyfit(np.log(np.asarray(list(x), float)), np.log(np.asarray(list(error), float)), 1)[0])
+
+
+def pairwise_orders(x: Iterable[float], error: Iterable[float]) -> list[float]:
+    """Observed order between consecutive resolutions (Richardson-style): log(e_k/e_k+1) / log(x_k/x_k+1)."""
+    x, e = np.asarray(list(x), float), np.asarray(list(error), float)
+    return [float(v) for v in np.log(e[:-1] / e[1:]) / np.log(x[:-1] / x[1:])]
+
+
+# a study point's knob -> the scene key it sets
+KNOBS = {"dx": "discretisation.dx", "h_over_dx": "discretisation.h_over_dx", "kernel": "discretisation.kernel",
+         "q_max": "discretisation.q_max", "integrator": "time.integrator", "cfl": "time.cfl",
+         "viscosity": "effects.viscosity.model"}
+
+
+def point_overrides(point: dict) -> dict[str, str]:
+    """A study point's knobs as ``--set`` style scene overrides (values are TOML), then its ``set``
+    (the user's own overrides): what a case's ``scene_for`` puts over the case's own settings."""
+    knobs = {KNOBS[k]: json.dumps(v) if isinstance(v, str) else repr(float(v)) for k, v in point.items() if k in KNOBS}
+    return {**knobs, **point.get("set", {})}

@@ -22,9 +22,15 @@ from typing import Callable
 import numpy as np
 
 from sph.core.registry import KERNELS
+from sph.driver.engines import ENGINES
+from sph.driver.environment import environment
+from sph.driver.output import atomic_path, write_json, write_text
 from sph.driver.plotting import pyplot
+from sph.driver.report import environment_lines
 from sph.verification import study
-from sph.verification.case import markdown_table
+from sph.verification.case import markdown_table, order_fit, pairwise_orders
+from sph.verification.cases.integrator_order import DT0
+from sph.verification.cases.kernel_convergence import LATTICES, PER_SIDE, minimum_n
 from sph.verification.study import StudyCase
 
 # ---- the plan: which points ------------------------------------------------------------------------
@@ -51,7 +57,6 @@ def plan(case_name: str, resolutions=None, engine: str = "fast", kernels=None, h
 
 
 def _kernel_points(case: StudyCase, resolutions, engine, kernels, h_values, dims):
-    from sph.verification.cases.kernel_convergence import LATTICES, PER_SIDE, minimum_n
     kernels = kernels or KERNELS
     dims = tuple(dims or (1, 2, 3))
     dx_points, h_points = [], []
@@ -70,14 +75,14 @@ def _kernel_points(case: StudyCase, resolutions, engine, kernels, h_values, dims
                     raise ValueError(f"--resolutions: dx = 1/{n} is too coarse for {name} at h/dx = {h:g} (the "
                                      f"support must stay below half the periodic box: dx <= 1/{minimum_n(name, h)})")
             for lattice in LATTICES:
-                base = {"case": case.name, "kernel": name, "dim": d, "lattice": lattice, "q_max": 3.0}
+                base = {"case": case.name, "kernel": name, "dim": d, "lattice": lattice,
+                        "q_max": case.defaults["q_max"]}
                 dx_points += [{**base, "dx": 1.0 / n, "h_over_dx": case.defaults["h_over_dx"]} for n in ns]
                 h_points += [{**base, "dx": 1.0 / ns[1], "h_over_dx": h} for h in h_values]
     return dx_points, h_points
 
 
 def _integrator_points(case: StudyCase, resolutions, engine, kernels, h_values, dims):
-    from sph.verification.cases.integrator_order import DT0
     dts = resolutions or case.resolutions
     if max(dts) > DT0 * (1 + 1e-9):
         raise ValueError(f"--resolutions: for integrators these are time steps; {max(dts):g} s is above the "
@@ -133,8 +138,8 @@ def series(points: list[dict], results: dict[str, dict], variable: str, errors: 
             x = [p[variable] for p in members]
             values = [r["errors"].get(name, math.nan) if r.get("status") == "ok" else math.nan for r in rs]
             good = [(xi, v) for xi, v in zip(x, values) if math.isfinite(v) and v > 0]
-            order = study.order_fit(*zip(*good)) if len(good) >= 2 else math.nan
-            pairwise = study.pairwise_orders(*zip(*good)) if len(good) >= 2 else []
+            order = order_fit(*zip(*good)) if len(good) >= 2 else math.nan
+            pairwise = pairwise_orders(*zip(*good)) if len(good) >= 2 else []
             expected, source = study.expected_order(members[0], name)
             out.append({"config": config, "label": _label(config, varying), "error": name, "x": x,
                         "values": values, "status": [r.get("status") for r in rs], "order": order,
@@ -161,7 +166,6 @@ def plot(rows: list[dict], variable: str, path: Path, title: str, log_x: bool = 
     plt = pyplot()
     from matplotlib.ticker import NullFormatter  # heavy: only for figures, after pyplot()
 
-    from sph.driver.output import atomic_path
     where, n_rows, n_cols = _panels(rows)
     fig, axes = plt.subplots(n_rows, n_cols, figsize=(4.8 * n_cols, 3.4 * n_rows), squeeze=False)
     styles = {"regular": "o-", "jittered": "s--"}
@@ -244,10 +248,6 @@ def summary_lines(res_rows: list[dict]) -> list[str]:
 
 def write_report(folder: Path, the_plan: dict, results: dict[str, dict]) -> dict:
     """report.md, metrics.json and the figures of a convergence study; returns the metrics."""
-    from sph.driver.environment import environment
-    from sph.driver.output import write_json, write_text
-    from sph.driver.report import environment_lines
-
     case = study.study_case(the_plan["case"])
     by_id = {study.point_id(p): p for p in the_plan["points"]}
     variable = the_plan["variable"]
@@ -332,7 +332,6 @@ def cmd_converge(args: argparse.Namespace) -> int:
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     """Register ``sph converge``."""
-    from sph.driver.engines import ENGINES
     p = sub.add_parser("converge", help="error against resolution: observed and expected orders, and h/dx",
                        description="Run a case at halving resolutions (h/dx fixed) and report the error against "
                                    "dx with observed (least-squares and pairwise) and expected orders, and a "

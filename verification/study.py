@@ -9,9 +9,9 @@ point) are JSON in the run folder: a sweep that stops can be resumed without rec
 finished. Each point runs on one Numba thread; sweeps get their parallelism from running points
 side by side.
 
-Every error measure is the verification case's own (hydrostatic.analyse, poiseuille.errors,
-taylor_green.rates, energy._run/_mean_error, kernel_convergence.operator_errors), so a study and
-its case can never disagree on what "error" means.
+Every error, and the order expected of it, is the verification case's own: a point is measured by
+its case's ``measure`` (and simulated on its case's ``scene_for``), so a study and its case can
+never disagree on what "error" means (the interface: verification/case.py).
 """
 
 from __future__ import annotations
@@ -26,127 +26,94 @@ import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import ModuleType
 from typing import Callable, Iterable, Iterator
 
-import numpy as np
+from tqdm import tqdm
+
+import sph
+from sph.core.protocol import RunDiverged
+from sph.core.scene import Scene
+from sph.core.schema import did_you_mean
+from sph.core.state import make_state
+from sph.core.timestep import initial_bound
+from sph.driver.engines import make_engine
+from sph.driver.output import json_default, new_run_folder, write_json, write_text
+from sph.verification.case import single_thread
+from sph.verification.cases import hydrostatic, integrator_order, kernel_convergence, poiseuille, taylor_green
 
 FINISHED = ("ok", "diverged")  # statuses a resumed sweep does not run again
-
-
-# ---- observed orders ---------------------------------------------------------------------------
-
-def order_fit(x: Iterable[float], error: Iterable[float]) -> float:
-    """Observed order: the least-squares slope of log(error) against log(x) (x = dx or dt)."""
-    return float(np.polyfit(np.log(np.asarray(list(x), float)), np.log(np.asarray(list(error), float)), 1)[0])
-
-
-def pairwise_orders(x: Iterable[float], error: Iterable[float]) -> list[float]:
-    """Observed order between consecutive resolutions (Richardson-style): log(e_k/e_k+1) / log(x_k/x_k+1)."""
-    x, e = np.asarray(list(x), float), np.asarray(list(error), float)
-    return [float(v) for v in np.log(e[:-1] / e[1:]) / np.log(x[:-1] / x[1:])]
 
 
 # ---- the study cases ---------------------------------------------------------------------------
 
 @dataclass(frozen=True)
 class StudyCase:
-    """One case as the studies see it: what its error is and the sweeps it runs by default."""
+    """One case as the studies see it: the verification case that measures it (``module``) and the
+    sweeps it runs by default."""
     name: str
     title: str
+    module: ModuleType                 # its ERRORS, measure, expected_order (and scene_for)
     kind: str                          # "kernel", "integrator" or "simulation"
     variable: str                      # what the convergence sweep refines: "dx" or "dt"
     resolutions: tuple[float, ...]     # its default values, coarsest first (halving)
     h_sweep: tuple[float, ...]         # h/dx values of the fixed-dx sweep (empty: none)
-    errors: dict[str, str]             # error name -> what it is; the first is the cost study's
     defaults: dict = field(default_factory=dict)        # the knobs every point starts from
     variants: tuple[dict, ...] = ({},)                  # run side by side in ``converge``
     cost_resolutions: tuple[float, ...] = ()
     cost_h: tuple[float, ...] = ()
 
     @property
+    def errors(self) -> dict[str, str]:
+        """Error name -> what it is (the case's ERRORS); the first is the cost study's."""
+        return self.module.ERRORS
+
+    @property
     def primary(self) -> str:
         return next(iter(self.errors))
 
 
+H_SWEEP = (1.0, 1.2, 1.4, 1.6, 1.8, 2.0)
 _SIM = {"q_max": 3.0, "cfl": 1.0, "engine": "fast"}
 CASES: dict[str, StudyCase] = {c.name: c for c in (
     StudyCase("kernel_interpolation", "kernel approximation of a smooth periodic field (value, gradient, Laplacian)",
-              "kernel", "dx", (1 / 16, 1 / 32, 1 / 64, 1 / 128), (1.0, 1.2, 1.4, 1.6, 1.8, 2.0),
-              {"value": "Shepard-normalised interpolation", "gradient": "difference-form gradient",
-               "gradient_corrected": "first-moment corrected gradient (Bonet & Lok 1999)",
-               "laplacian": "Brookshaw / Morris Laplacian",
-               "laplacian_corrected": "Brookshaw Laplacian renormalised on |x - x_i|^2"},
-              {"h_over_dx": 1.3, "q_max": 3.0}),
+              kernel_convergence, "kernel", "dx", tuple(1 / n for n in kernel_convergence.PER_SIDE[1]), H_SWEEP,
+              {"h_over_dx": kernel_convergence.H_OVER_DX, "q_max": kernel_convergence.Q_MAX}),
     StudyCase("integrators", "time integrators alone: energy error of a standing sound wave at fixed particles",
-              "integrator", "dt", tuple(0.001625 / 2**k for k in range(4)), (),  # integrator_order.DT0
-              {"energy": "mean |E(t) - E(0)| / E_kin(0) over 0.65 s"}, {"engine": "fast"},
-              ({"integrator": "symplectic_euler"}, {"integrator": "leapfrog"})),
-    StudyCase("hydrostatic", "hydrostatic column, 2-D, Adami walls, t_end = 1 s (verification/cases/hydrostatic.py)",
-              "simulation", "dx", (0.05, 0.025, 0.0125, 0.00625), (1.0, 1.2, 1.4, 1.6, 1.8, 2.0),
-              {"p_l2": "||p - p_exact||_2 / ||p_exact||_2, second-half mean profile",
-               "p_max": "max |p - p_exact| / p_exact(floor)"},
+              integrator_order, "integrator", "dt",
+              tuple(integrator_order.DT0 / 2**k for k in range(integrator_order.HALVINGS)), (), {"engine": "fast"},
+              tuple({"integrator": name} for name in integrator_order.EXPECTED)),
+    StudyCase("hydrostatic", f"hydrostatic column, 2-D, Adami walls, t_end = {hydrostatic.STUDY_T_END:g} s "
+                             "(verification/cases/hydrostatic.py)",
+              hydrostatic, "simulation", "dx", (0.05, 0.025, 0.0125, 0.00625), H_SWEEP,
               {**_SIM, "kernel": "wendland_c2", "h_over_dx": 1.3, "integrator": "symplectic_euler"},
               cost_resolutions=(0.05, 0.025, 0.0125), cost_h=(1.3, 1.6, 2.0)),
-    StudyCase("poiseuille", "Poiseuille start-up, Adami walls, t_end = 0.5 s (verification/cases/poiseuille.py)",
-              "simulation", "dx", (1e-4, 5e-5, 2.5e-5, 1.25e-5), (1.0, 1.2, 1.4, 1.6, 1.8, 2.0),
-              {"l2_end": "L2 / u_max against the series at t = 0.5 s (near steady)",
-               "l2_t1": "L2 / u_max at t = 0.0225 s", "l2_t2": "L2 / u_max at t = 0.045 s",
-               "l2_t3": "L2 / u_max at t = 0.1125 s"},
-              {**_SIM, "kernel": "wendland_c2", "h_over_dx": 1.5, "integrator": "leapfrog"},
-              ({"viscosity": "morris"}, {"viscosity": "laplacian"}),
+    StudyCase("poiseuille", f"Poiseuille start-up, Adami walls, t_end = {poiseuille.STUDY_T_END:g} s "
+                            "(verification/cases/poiseuille.py)",
+              poiseuille, "simulation", "dx", (1e-4, 5e-5, 2.5e-5, 1.25e-5), H_SWEEP,
+              {**_SIM, "kernel": "wendland_c2", "h_over_dx": poiseuille.H_OVER_DX, "integrator": "leapfrog"},
+              tuple({"viscosity": m} for m in poiseuille.MODELS),
               cost_resolutions=(1e-4, 5e-5, 2.5e-5), cost_h=(1.3, 1.5, 2.0)),
-    StudyCase("taylor_green", "Taylor-Green vortex, Re = 100, t_end = 0.2 s (verification/cases/taylor_green.py)",
-              "simulation", "dx", (1 / 16, 1 / 32, 1 / 64, 1 / 128), (1.5, 2.0, 2.5, 3.0),
-              {"ke_rate": "|fitted KE decay rate / exact - 1|", "vmax_rate": "|fitted max|v| decay rate / exact - 1|"},
-              {**_SIM, "kernel": "wendland_c2", "h_over_dx": 2.5, "integrator": "leapfrog"},
-              ({"viscosity": "morris"}, {"viscosity": "laplacian"}),
+    StudyCase("taylor_green", f"Taylor-Green vortex, Re = {taylor_green.RE:g}, t_end = {taylor_green.T_END:g} s "
+                              "(verification/cases/taylor_green.py)",
+              taylor_green, "simulation", "dx", (1 / 16, 1 / 32, 1 / 64, 1 / 128), (1.5, 2.0, 2.5, 3.0),
+              {**_SIM, "kernel": "wendland_c2", "h_over_dx": taylor_green.H_OVER_DX, "integrator": "leapfrog"},
+              tuple({"viscosity": m} for m in taylor_green.MODELS),
               cost_resolutions=(1 / 16, 1 / 32, 1 / 64), cost_h=(2.0, 2.5, 3.0)),
 )}
-
-# Expected orders of the simulated cases against dx at fixed h/dx, with their reasons. None: no
-# order to expect (a floor). Reported beside the observed order; the studies do not fail on them.
-SIMULATION_EXPECTED: dict[tuple[str, str | None], tuple[float | None, str]] = {
-    # The settled column balances gravity with the discrete pressure gradient, which keeps the
-    # lattice first moment of a fixed h/dx (S1/S0 = 0.964 for Wendland C2 at 1.3, kernel_interpolation's
-    # "gradient"): an error floor, order 0 once reached (Quinlan et al. 2006). Before that, the wall and
-    # free-surface layers (one support, 2h, thick, a share ~h/H of the column) add a first-order part.
-    ("hydrostatic", None): (0.0, "asymptotically a floor: the discrete pressure gradient keeps the lattice first "
-                                 "moment S1/S0 of a fixed h/dx (Quinlan et al. 2006); ~1 while the wall and "
-                                 "surface layers (2h thick) dominate"),
-    # The laplacian viscosity is exact for the steady parabola in the interior but for its lattice
-    # second moment (1.004 at h/dx = 1.5), and second order for the decaying modes; the Adami wall
-    # velocity (a kernel-weighted mean of the fluid, not the exact mirror) leaves an O(dx) slip at the
-    # wall (poiseuille.py): at least first order, between 1 and 2 while both matter.
-    ("poiseuille", "laplacian"): (1.0, "at least 1: the Adami wall velocity leaves an O(dx) slip (poiseuille.py); "
-                                       "the interior operator is 2nd order, so 1 to 2 is expected"),
-    # Morris's eta^2 = 0.01 h^2 regularisation and the lattice leave a second moment of 0.980 at h/dx =
-    # 1.5: the flow runs ~2 % fast at any dx, a floor (poiseuille.py).
-    ("poiseuille", "morris"): (0.0, "floor: Morris's eta^2 = 0.01 h^2 and the lattice moment 0.980 at h/dx 1.5"),
-    # The decay rates are limited by the kernel's smoothing of the sin(2 pi x) modes, O(h^2) at fixed
-    # h/dx; morris adds its eta^2 floor (lattice moment 0.985 at h/dx = 2.5; taylor_green.py).
-    ("taylor_green", "laplacian"): (2.0, "smoothing of the sin(2 pi x) modes by the kernel, O(h^2)"),
-    ("taylor_green", "morris"): (0.0, "floor ~1.5 %: Morris's eta^2 regularisation (taylor_green.py)"),
-}
 
 
 def study_case(name: str) -> StudyCase:
     """The named study case, or a ValueError with a did-you-mean."""
     if name not in CASES:
-        from sph.core.schema import did_you_mean
         raise ValueError(f"unknown case {name!r}{did_you_mean(name, CASES)}; cases: {', '.join(CASES)}")
     return CASES[name]
 
 
 def expected_order(point: dict, error: str) -> tuple[float | None, str]:
-    """The order the theory expects for a series of points like ``point``, and its source."""
-    case = point["case"]
-    if case == "kernel_interpolation":
-        from sph.verification.cases.kernel_convergence import EXPECTED
-        return EXPECTED[(point["lattice"], error)]
-    if case == "integrators":
-        from sph.verification.cases.integrator_order import EXPECTED
-        return EXPECTED.get(point["integrator"], (None, ""))
-    return SIMULATION_EXPECTED.get((case, point.get("viscosity")), (None, ""))
+    """The order the theory expects for a series of points like ``point`` (None: none to expect),
+    and its source: the case's own. Reported beside the observed order; the studies do not fail on it."""
+    return study_case(point["case"]).module.expected_order(point, error)
 
 
 # ---- points ------------------------------------------------------------------------------------
@@ -160,52 +127,13 @@ def point_id(point: dict) -> str:
     return ",".join(f"{k}={text(point[k])}" for k in sorted(point))
 
 
-def knob_overrides(point: dict) -> dict[str, str]:
-    """The point's knobs as ``--set`` style scene overrides (values are TOML)."""
-    keys = {"dx": "discretisation.dx", "h_over_dx": "discretisation.h_over_dx", "kernel": "discretisation.kernel",
-            "q_max": "discretisation.q_max", "integrator": "time.integrator", "cfl": "time.cfl",
-            "viscosity": "effects.viscosity.model"}
-    return {keys[k]: json.dumps(v) if isinstance(v, str) else repr(float(v))
-            for k, v in point.items() if k in keys}
-
-
-def support(point: dict) -> float:
-    """Kernel support of the point: q_max h for the Gaussian, 2 h for the compact kernels."""
-    q = point.get("q_max", 3.0) if point.get("kernel") == "gaussian" else 2.0
-    return q * point["h_over_dx"] * point["dx"]
-
-
-def scene_for(point: dict):
-    """The scene a simulation point runs: the case's own scene and overrides, then the point's knobs
-    and its ``set`` (user overrides). Raises SceneError for an impossible combination."""
-    import sph
-    from sph.verification.case import SCENES
-    from sph.verification.cases import hydrostatic, poiseuille, taylor_green
-    case, dx = point["case"], point["dx"]
-    if case == "hydrostatic":
-        path, base = SCENES / "hydrostatic_2d.toml", hydrostatic.case_overrides("adami", 1.0, dx)
-    elif case == "poiseuille":
-        path = poiseuille.SCENE
-        base = {**poiseuille.CASE, "scene.t_end": "0.5", "output.every": repr(poiseuille.OUTPUT_EVERY),
-                **poiseuille_width(dx, support(point))}
-    elif case == "taylor_green":
-        path, base = taylor_green.SCENE, dict(taylor_green.CASE)
-    else:
-        raise ValueError(f"{case!r} is not a simulation case")
-    return sph.load_scene(path, {**base, **knob_overrides(point), **point.get("set", {})})
-
-
-def poiseuille_width(dx: float, reach: float) -> dict[str, str]:
-    """The shipped channel is 0.5 mm long (periodic in x); a coarse dx or a wide kernel needs two
-    supports along the period, so the channel is made longer there (a whole number of dx). The flow
-    does not depend on x, so the length changes the particle count, not the answer."""
-    length = 0.5e-3
-    if length < 2 * reach * (1 + 1e-9):
-        length = dx * math.ceil(2 * reach * (1 + 1e-9) / dx)
-    if length == 0.5e-3:
-        return {}
-    return {"domain.upper": f"[{length!r}, 1.5e-3]", "fluid.block[0].upper": f"[{length!r}, 1e-3]",
-            "walls.container.upper": f"[{length!r}, 1e-3]"}
+def scene_for(point: dict) -> Scene:
+    """The scene a simulation point runs (its case's ``scene_for``: the case's own scene and
+    overrides, then the point's knobs and its ``set``). Raises SceneError for an impossible combination."""
+    case = study_case(point["case"])
+    if case.kind != "simulation":
+        raise ValueError(f"{case.name!r} is not a simulation case")
+    return case.module.scene_for(point)
 
 
 # ---- evaluating one point ------------------------------------------------------------------------
@@ -218,16 +146,13 @@ def evaluate(point: dict) -> dict:
     (interacting ordered pairs at the end) and ``pair_steps``; "diverged" when the run blew up
     (an answer: that configuration does not work); "error" with the message otherwise.
     """
-    from sph.core.protocol import RunDiverged
-    from sph.verification.case import single_thread
-
     start = time.perf_counter()
     result = {"id": point_id(point), "point": point}
     try:
         with single_thread():
-            measure = {"kernel": _measure_kernel, "integrator": _measure_integrator,
-                       "simulation": _measure_simulation}[study_case(point["case"]).kind]
-            result.update(measure(point), status="ok")
+            case = study_case(point["case"])
+            measured = _measure_simulation(point, case) if case.kind == "simulation" else _measure(point, case)
+            result.update(measured, status="ok")
     except RunDiverged as e:
         result.update(status="diverged", message=" ".join(str(e).split())[:500])
     except Exception as e:  # a failed point is reported, not a crashed sweep
@@ -236,73 +161,37 @@ def evaluate(point: dict) -> dict:
     return result
 
 
-def _measure_kernel(point: dict) -> dict:
-    from sph.verification.cases.kernel_convergence import LATTICES, operator_errors
-    n = round(1.0 / point["dx"])
+def _measure(point: dict, case: StudyCase) -> dict:
+    """A kernel or integrator point: the case's ``measure(point)``, timed."""
     start = time.perf_counter()
-    errors = operator_errors(point["kernel"], point["dim"], n, point["h_over_dx"], LATTICES[point["lattice"]],
-                             point.get("q_max", 3.0))
-    return {"errors": errors, "wall_s": time.perf_counter() - start, "steps": 0, "particles": n ** point["dim"]}
-
-
-def _measure_integrator(point: dict) -> dict:
-    from sph.verification.cases.integrator_order import energy_error
-    start = time.perf_counter()
-    out = energy_error(point["engine"], point["integrator"], point["dt"])
-    return {"errors": {"energy": out["energy"]}, "wall_s": time.perf_counter() - start, "steps": out["steps"],
+    out = case.module.measure(point)
+    return {"errors": out["errors"], "wall_s": time.perf_counter() - start, "steps": out["steps"],
             "particles": out["particles"]}
 
 
-def _measure_simulation(point: dict) -> dict:
-    import sph
-    from sph.core.protocol import RunDiverged
-    from sph.driver.engines import make_engine
-    scene = scene_for(point)
+def _measure_simulation(point: dict, case: StudyCase) -> dict:
+    """A simulation point: its case's scene, run after a warm-up, measured by the case's ``measure``."""
+    scene = case.module.scene_for(point)
     engine = point["engine"]
     warm_up(scene, engine)
     result = sph.simulate(scene, engine=engine)
     if getattr(result, "status", "complete") != "complete":
         raise RunDiverged(f"the run stopped early ({result.status}) at step {result.steps}")
-    errors = ANALYSES[point["case"]](scene, result)
+    errors = case.module.measure(scene, result)
     pairs = int(make_engine(engine, scene).evaluate(result.state).pairs)
     return {"errors": errors, "wall_s": result.wall_time, "steps": result.steps,
             "particles": int(result.summary["particles"]), "pairs": pairs, "pair_steps": pairs * result.steps}
 
 
-def warm_up(scene, engine: str) -> None:
+def warm_up(scene: Scene, engine: str) -> None:
     """Two steps of the same configuration first, so that compiling (or loading the compiled
     kernels from the cache) is not charged to the timed run."""
-    from sph.core.state import make_state
-    from sph.core.timestep import initial_bound
-    from sph.driver.engines import make_engine
     state = make_state(scene)
     eng = make_engine(engine, scene)
     eng.check_size(state.n)
     dt = scene.time.dt if not isinstance(scene.time.dt, str) else scene.time.cfl * initial_bound(scene, state.v)
     for _ in range(2):
         eng.step(state, dt)
-
-
-def _hydrostatic_errors(scene, result) -> dict:
-    from sph.verification.cases.hydrostatic import analyse
-    p = analyse("study", scene, result)
-    return {"p_l2": p.l2, "p_max": p.max_err}
-
-
-def _poiseuille_errors(scene, result) -> dict:
-    from sph.verification.cases.poiseuille import TIMES, errors
-    err = errors(scene, result, TIMES + (scene.scene.t_end,))
-    return {"l2_end": err["l2"][-1], **{f"l2_t{k + 1}": v for k, v in enumerate(err["l2"][:-1])}}
-
-
-def _taylor_green_errors(scene, result) -> dict:
-    from sph.verification.cases.taylor_green import rates
-    r = rates(result)
-    return {"ke_rate": abs(r["ke_error"]), "vmax_rate": abs(r["vmax_error"])}
-
-
-ANALYSES: dict[str, Callable] = {"hydrostatic": _hydrostatic_errors, "poiseuille": _poiseuille_errors,
-                                 "taylor_green": _taylor_green_errors}
 
 
 # ---- executors -------------------------------------------------------------------------------------
@@ -322,7 +211,7 @@ class SerialExecutor(cf.Executor):
 def connect(address: str):
     """A Dask client on the scheduler at ``address`` (Dask is imported only here)."""
     try:
-        from dask.distributed import Client
+        from dask.distributed import Client  # optional (the cluster extra), and slow to import
     except ImportError:
         raise ValueError('--scheduler needs Dask (dask.distributed), an optional extra: '
                          'pip install -e ".[cluster]"') from None
@@ -341,7 +230,6 @@ def open_study(command: str, the_plan: dict, folder: Path | None, out: str | Pat
         workers, scheduler = 1, None
     with open_executor(workers, scheduler) as executor:
         if folder is None:
-            from sph.driver.output import new_run_folder
             folder = new_run_folder(out, f"{command}_{the_plan['case']}")
             write_plan(folder, the_plan)
         yield executor, folder
@@ -404,7 +292,6 @@ def run_points(points: list[dict], executor: cf.Executor, slots: int, on_result:
 
 def write_plan(folder: Path, plan: dict) -> None:
     """points.json: the command, case, options and the full point list of a sweep."""
-    from sph.driver.output import write_json
     write_json(folder / "points.json", plan)
 
 
@@ -441,7 +328,6 @@ def resumed_plan(folder: str | Path, command: str, case_name: str | None) -> dic
 
 def write_results(folder: Path, results: Iterable[dict]) -> None:
     """Rewrite results.jsonl (atomically: a temporary file renamed into place)."""
-    from sph.driver.output import json_default, write_text
     write_text(Path(folder) / "results.jsonl", "".join(json.dumps(r, default=json_default) + "\n" for r in results))
 
 
@@ -452,7 +338,6 @@ class Progress:
         self.total, self.count, self.log = total, 0, log
         self.bar = None
         if sys.stderr.isatty() and total:
-            from tqdm import tqdm
             self.bar = tqdm(total=total, unit="point", dynamic_ncols=True)
 
     def update(self, result: dict, primary: str | None = None) -> None:

@@ -15,9 +15,17 @@ import math
 import numpy as np
 
 from sph.driver.plotting import pyplot
-from sph.verification.case import Check, Context, Outcome, markdown_table, save_figure, single_thread
+from sph.verification.case import (
+    Check,
+    Context,
+    Outcome,
+    markdown_table,
+    order_fit,
+    pairwise_orders,
+    save_figure,
+    single_thread,
+)
 from sph.verification.cases import energy
-from sph.verification.study import order_fit, pairwise_orders
 
 NAME = "integrator_order"
 TITLE = "Time integrators alone: observed order of the energy error against dt (symplectic Euler 1, leapfrog 2)"
@@ -40,6 +48,8 @@ EXPECTED = {
     "leapfrog": (2.0, "backward error analysis: mean |dE|/E0 = (omega dt)^2 / 8 (energy.py; Hairer, Lubich & "
                       "Wanner 2006, ch. IX)"),
 }
+# what ``sph converge integrators`` reports for a point (measure)
+ERRORS = {"energy": f"mean |E(t) - E(0)| / E_kin(0) over {WINDOW_STEPS * DT0:.3g} s"}
 
 
 def energy_error(engine: str, integrator: str, dt: float, window: float = WINDOW_STEPS * DT0) -> dict:
@@ -52,6 +62,17 @@ def energy_error(engine: str, integrator: str, dt: float, window: float = WINDOW
     with single_thread():
         r = energy.run_wave(engine, integrator, dt, steps, every)  # the energy case's runner and measure
     return {"energy": energy.mean_error(r, window), "steps": steps, "particles": energy.N_SIDE**2}
+
+
+def measure(point: dict) -> dict:
+    """A study point (engine, integrator, dt): its errors (ERRORS), steps and particles."""
+    out = energy_error(point["engine"], point["integrator"], point["dt"])
+    return {"errors": {"energy": out["energy"]}, "steps": out["steps"], "particles": out["particles"]}
+
+
+def expected_order(point: dict, error: str) -> tuple[float | None, str]:
+    """The order EXPECTED for the point's integrator, and its source (None: no order to expect)."""
+    return EXPECTED.get(point["integrator"], (None, ""))
 
 
 def plot(ctx: Context, rows: list[dict]) -> str:

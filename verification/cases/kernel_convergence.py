@@ -29,10 +29,11 @@ import math
 import numpy as np
 from scipy.spatial import cKDTree
 
+from sph.core.registry import KERNELS
+from sph.core.state import lattice
 from sph.driver.plotting import pyplot
-from sph.reference.kernels import KERNELS, make_kernel
-from sph.verification.case import Check, Context, Outcome, markdown_table, save_figure
-from sph.verification.study import order_fit, pairwise_orders
+from sph.reference.kernels import make_kernel
+from sph.verification.case import Check, Context, Outcome, markdown_table, order_fit, pairwise_orders, save_figure
 
 NAME = "kernel_convergence"
 TITLE = "Kernel approximation of a smooth field, its gradient and Laplacian: observed order against dx"
@@ -51,7 +52,13 @@ PHASE = (0.3, 0.7, 1.1)        # phi_a: keeps the field's zero lines off the lat
 JITTER = 0.1                   # jittered lattice: uniform displacement in [-0.1, 0.1] dx per axis
 MAX_TARGETS = 8192             # target particles per evaluation (a fixed random sample beyond it)
 H_OVER_DX = 1.3
-OPERATORS = ("value", "gradient", "gradient_corrected", "laplacian", "laplacian_corrected")
+Q_MAX = 3.0                    # the Gaussian's truncation radius
+# the sums of the module docstring: name -> what it is (also what ``sph converge kernel_interpolation`` reports)
+ERRORS = {"value": "Shepard-normalised interpolation", "gradient": "difference-form gradient",
+          "gradient_corrected": "first-moment corrected gradient (Bonet & Lok 1999)",
+          "laplacian": "Brookshaw / Morris Laplacian",
+          "laplacian_corrected": "Brookshaw Laplacian renormalised on |x - x_i|^2"}
+OPERATORS = tuple(ERRORS)
 CHECKED = ("value", "gradient_corrected", "laplacian_corrected")
 LATTICES = {"regular": 0.0, "jittered": JITTER}
 # 3-D starts at 12: its field has |k| = 2 pi sqrt(3), and at n = 8 k h = 1.8 is far from asymptotic
@@ -103,7 +110,6 @@ def field(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def particles(n: int, dim: int, jitter: float, seed: int = 0) -> np.ndarray:
     """The cell-centred lattice of n^d particles in the unit box, displaced by up to jitter dx per axis."""
-    from sph.core.state import lattice
     x = lattice((0.0,) * dim, (1.0,) * dim, 1.0 / n)
     if jitter > 0:
         x = x + np.random.default_rng(seed).uniform(-1, 1, size=x.shape) * jitter / n
@@ -118,14 +124,13 @@ def lattice_sum(kernel, dx: float) -> float:
     return float(dx**kernel.dim * kernel.W(r).sum())
 
 
-def minimum_n(kernel_name: str, h_over_dx: float, q_max: float = 3.0) -> int:
+def minimum_n(kernel_name: str, h_over_dx: float, q_max: float = Q_MAX) -> int:
     """The smallest n per side whose kernel support stays below half the unit box (one image only)."""
-    q = q_max if kernel_name == "gaussian" else 2.0
-    return int(math.floor(2 * q * h_over_dx)) + 1
+    return int(math.floor(2 * KERNELS[kernel_name].support_q(q_max) * h_over_dx)) + 1
 
 
 def operator_errors(kernel_name: str, dim: int, n: int, h_over_dx: float = H_OVER_DX,
-                    jitter: float = 0.0, q_max: float = 3.0) -> dict[str, float]:
+                    jitter: float = 0.0, q_max: float = Q_MAX) -> dict[str, float]:
     """Relative RMS error of each operator of the module docstring at spacing dx = 1/n."""
     if n < minimum_n(kernel_name, h_over_dx, q_max):
         raise ValueError(f"n = {n} per side is too coarse for {kernel_name} at h/dx = {h_over_dx:g}: the "
@@ -165,6 +170,19 @@ def operator_errors(kernel_name: str, dim: int, n: int, h_over_dx: float = H_OVE
     return {"value": _relative(value, ft), "gradient": _relative(gradient, gt),
             "gradient_corrected": _relative(corrected, gt), "laplacian": _relative(laplacian, lt),
             "laplacian_corrected": _relative(laplacian * 2 * dim / quadratic, lt)}
+
+
+def measure(point: dict) -> dict:
+    """A study point (kernel, dim, lattice, dx = 1/n, h_over_dx, q_max): its errors (ERRORS) and particles."""
+    n = round(1.0 / point["dx"])
+    errors = operator_errors(point["kernel"], point["dim"], n, point["h_over_dx"], LATTICES[point["lattice"]],
+                             point.get("q_max", Q_MAX))
+    return {"errors": errors, "steps": 0, "particles": n ** point["dim"]}
+
+
+def expected_order(point: dict, error: str) -> tuple[float, str]:
+    """The order EXPECTED for the point's lattice and this sum, and its source."""
+    return EXPECTED[(point["lattice"], error)]
 
 
 def _relative(approx: np.ndarray, exact: np.ndarray) -> float:

@@ -41,8 +41,20 @@ import math
 import numpy as np
 
 import sph
+from sph.core.registry import support
+from sph.core.scene import Scene
 from sph.driver.plotting import pyplot
-from sph.verification.case import SCENES, Check, Context, Outcome, markdown_table, save_figure, timed_simulation
+from sph.driver.result import RunResult
+from sph.verification.case import (
+    SCENES,
+    Check,
+    Context,
+    Outcome,
+    markdown_table,
+    point_overrides,
+    save_figure,
+    timed_simulation,
+)
 
 NAME = "poiseuille"
 TITLE = "Poiseuille start-up flow against the series solution (Morris, Fox & Zhu 1997)"
@@ -61,8 +73,9 @@ TIMES = (0.0225, 0.045, 0.1125)  # s, Morris et al. (1997)'s output times; plus 
 OUTPUT_EVERY = 0.0225            # every Morris time is a multiple of it
 SERIES_TERMS = 2000              # at t = 0 the truncation error is ~ 1.6e-8 u_max (terms ~ 1/(2n+1)^3)
 MODELS = ("morris", "laplacian")
+H_OVER_DX = 1.5
 # The case's settings (the shipped scene's dx is 5e-5 m: 20 particles across).
-CASE = {"walls.model": '"adami"', "discretisation.h_over_dx": "1.5"}
+CASE = {"walls.model": '"adami"', "discretisation.h_over_dx": repr(H_OVER_DX)}
 PROFILES = {  # profile: (dx, t_end)
     "quick": (5e-5, 0.5),       # 20 particles across, 712 steps of 260 particles per model
     "default": (2.5e-5, 1.0),   # 40 across, 5689 steps of 920 particles per model
@@ -128,6 +141,58 @@ def errors(scene, result, targets: tuple[float, ...]) -> dict:
     out["history"] = np.array(history)
     out["u_max"] = u_max
     return out
+
+
+# ---- what sph converge and sph cost sweep: the case's channel to t = 0.5 s -------------------------
+
+STUDY_T_END = 0.5
+ERRORS = {"l2_end": f"L2 / u_max against the series at t = {STUDY_T_END:g} s (near steady)",
+          **{f"l2_t{k + 1}": f"L2 / u_max at t = {t:g} s" for k, t in enumerate(TIMES)}}
+# Expected order against dx at fixed h/dx, per viscosity model (None: no order to expect), reported
+# beside the observed one. The laplacian viscosity is exact for the steady parabola in the interior
+# but for its lattice second moment (1.004 at h/dx = 1.5), and second order for the decaying modes;
+# the Adami wall velocity (a kernel-weighted mean of the fluid, not the exact mirror) leaves an O(dx)
+# slip at the wall: at least first order, between 1 and 2 while both matter. Morris's eta^2 = 0.01 h^2
+# regularisation and the lattice leave a second moment of 0.980 at h/dx = 1.5: the flow runs ~2 %
+# fast at any dx, a floor.
+EXPECTED_ORDER = {
+    "laplacian": (1.0, "at least 1: the Adami wall velocity leaves an O(dx) slip (poiseuille.py); "
+                       "the interior operator is 2nd order, so 1 to 2 is expected"),
+    "morris": (0.0, "floor: Morris's eta^2 = 0.01 h^2 and the lattice moment 0.980 at h/dx 1.5"),
+}
+
+
+def scene_for(point: dict) -> Scene:
+    """The study channel at the point's dx: the case's overrides (long enough for the point's kernel),
+    then the point's knobs."""
+    reach = support(point["kernel"], point["h_over_dx"] * point["dx"], point.get("q_max", 3.0))
+    base = {**CASE, "scene.t_end": repr(STUDY_T_END), "output.every": repr(OUTPUT_EVERY),
+            **channel_length(point["dx"], reach)}
+    return sph.load_scene(SCENE, {**base, **point_overrides(point)})
+
+
+def channel_length(dx: float, reach: float) -> dict[str, str]:
+    """The shipped channel is 0.5 mm long (periodic in x); a coarse dx or a wide kernel needs two
+    supports along the period, so the channel is made longer there (a whole number of dx). The flow
+    does not depend on x, so the length changes the particle count, not the answer."""
+    length = 0.5e-3
+    if length < 2 * reach * (1 + 1e-9):
+        length = dx * math.ceil(2 * reach * (1 + 1e-9) / dx)
+    if length == 0.5e-3:
+        return {}
+    return {"domain.upper": f"[{length!r}, 1.5e-3]", "fluid.block[0].upper": f"[{length!r}, 1e-3]",
+            "walls.container.upper": f"[{length!r}, 1e-3]"}
+
+
+def measure(scene: Scene, result: RunResult) -> dict[str, float]:
+    """The study's errors (ERRORS) of a finished channel run: this case's L2 at TIMES and at the end."""
+    err = errors(scene, result, TIMES + (scene.scene.t_end,))
+    return {"l2_end": err["l2"][-1], **{f"l2_t{k + 1}": v for k, v in enumerate(err["l2"][:-1])}}
+
+
+def expected_order(point: dict, error: str) -> tuple[float | None, str]:
+    """EXPECTED_ORDER of the point's viscosity model, the same for every error."""
+    return EXPECTED_ORDER.get(point.get("viscosity"), (None, ""))
 
 
 def binned(y: np.ndarray, u: np.ndarray, dx: float) -> tuple[np.ndarray, np.ndarray]:

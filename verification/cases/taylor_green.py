@@ -42,14 +42,17 @@ import math
 import numpy as np
 
 import sph
+from sph.core.scene import Scene
 from sph.driver.engines import make_engine
 from sph.driver.plotting import pyplot
+from sph.driver.result import RunResult
 from sph.verification.case import (
     SCENES,
     Check,
     Context,
     Outcome,
     markdown_table,
+    point_overrides,
     save_figure,
     single_thread,
     timed_simulation,
@@ -74,7 +77,8 @@ RATE_KE = 2 * RATE_V             # KE ~ exp(2 RATE_V t)
 T_END = 0.2
 OUTPUT_EVERY = 0.01
 MODELS = ("morris", "laplacian")
-CASE = {"discretisation.h_over_dx": "2.5", "effects.pressure.background": "0.0",
+H_OVER_DX = 2.5
+CASE = {"discretisation.h_over_dx": repr(H_OVER_DX), "effects.pressure.background": "0.0",
         "scene.t_end": repr(T_END), "output.every": repr(OUTPUT_EVERY)}
 # Particles per side; 4k + 2 so that lattice rows sit on y = 1/4, 3/4 (and columns on x = 1/4, 3/4),
 # the lines through the maxima |v| = U at (0, 1/4), (1/4, 0), ...: max|v| then starts at cos(pi/N) U
@@ -112,6 +116,34 @@ def rates(result) -> dict:
             "vmax_dev": float(np.max(np.abs(vmax / np.exp(RATE_V * t) - 1.0))),
             "density_error": float(np.max(d["max_density_error"])),
             "t_end": float(t[-1]), "steps": int(result.steps), "particles": int(result.summary["particles"])}
+
+
+# ---- what sph converge and sph cost sweep: the case's vortex (CASE) ---------------------------------
+
+ERRORS = {"ke_rate": "|fitted KE decay rate / exact - 1|", "vmax_rate": "|fitted max|v| decay rate / exact - 1|"}
+# Expected order against dx at fixed h/dx, per viscosity model, reported beside the observed one. The
+# decay rates are limited by the kernel's smoothing of the sin(2 pi x) modes, O(h^2) at fixed h/dx;
+# morris adds its eta^2 floor (lattice moment 0.985 at h/dx = 2.5).
+EXPECTED_ORDER = {
+    "laplacian": (2.0, "smoothing of the sin(2 pi x) modes by the kernel, O(h^2)"),
+    "morris": (0.0, "floor ~1.5 %: Morris's eta^2 regularisation (taylor_green.py)"),
+}
+
+
+def scene_for(point: dict) -> Scene:
+    """The case's vortex (CASE) at the point's dx and knobs."""
+    return sph.load_scene(SCENE, {**CASE, **point_overrides(point)})
+
+
+def measure(scene: Scene, result: RunResult) -> dict[str, float]:
+    """The study's errors (ERRORS) of a finished run: this case's fitted decay rates."""
+    r = rates(result)
+    return {"ke_rate": abs(r["ke_error"]), "vmax_rate": abs(r["vmax_error"])}
+
+
+def expected_order(point: dict, error: str) -> tuple[float | None, str]:
+    """EXPECTED_ORDER of the point's viscosity model, the same for both errors."""
+    return EXPECTED_ORDER.get(point.get("viscosity"), (None, ""))
 
 
 def figure(ctx: Context, runs: dict[str, dict], label: str) -> str:
@@ -184,7 +216,7 @@ def run(ctx: Context) -> Outcome:
     n = ctx.pick(PER_SIDE["quick"], PER_SIDE["default"], PER_SIDE["full"])
     bounds = BOUNDS.get(ctx.profile, BOUNDS["default"])
     base = {**CASE, "discretisation.dx": repr(1.0 / n)}
-    checks, rows, metrics, curves = [], [], {"per_side": n, "t_end": T_END, "h_over_dx": 2.5,
+    checks, rows, metrics, curves = [], [], {"per_side": n, "t_end": T_END, "h_over_dx": H_OVER_DX,
                                              "background": 0.0}, {}
     for model in MODELS:
         scene, result, seconds = timed_simulation(
