@@ -25,9 +25,15 @@ from typing import Callable
 
 import numpy as np
 
+from sph.core.registry import INTEGRATORS as ALL_INTEGRATORS
 from sph.core.registry import KERNELS
 from sph.core.scene import parse_overrides
+from sph.core.state import make_state
+from sph.core.timestep import initial_bound
+from sph.driver.environment import environment
+from sph.driver.output import atomic_path, write_json, write_text
 from sph.driver.plotting import pyplot
+from sph.driver.report import environment_lines
 from sph.verification import study
 from sph.verification.case import markdown_table
 
@@ -110,8 +116,6 @@ _FACTS_CACHE: dict[str, dict] = {}
 def work_facts(point: dict) -> dict:
     """Particles, the estimated steps (t_end over the initial stable dt) and ordered pairs
     (particles x neighbours in the support ball) of a point; its scene is validated on the way."""
-    from sph.core.state import make_state
-    from sph.core.timestep import initial_bound
     scene = study.scene_for(point)
     key = study.point_id({k: v for k, v in point.items() if k not in ("integrator", "cfl", "engine")})
     if key not in _FACTS_CACHE:
@@ -305,7 +309,6 @@ def verdict(case: str, moves: list[dict]) -> str:
 def plot(rows: list[dict], over: list[dict], front: list[int], path: Path, title: str) -> None:
     plt = pyplot()
 
-    from sph.driver.output import atomic_path
     fig, ax = plt.subplots(figsize=(10, 6.5))
     markers = {"symplectic_euler": "o", "leapfrog": "^", "explicit_euler": "v"}
     for k, kernel in enumerate(KERNELS):
@@ -378,10 +381,6 @@ def analyse(the_plan: dict, results: dict[str, dict], budget: float) -> dict:
 
 def write_report(folder: Path, the_plan: dict, results: dict[str, dict], budget: float, workers: str) -> dict:
     """report.md, metrics.json and figures/error_vs_time.png of a cost study; returns the analysis."""
-    from sph.driver.environment import environment
-    from sph.driver.output import write_json, write_text
-    from sph.driver.report import environment_lines
-
     case = study.study_case(the_plan["case"])
     a = analyse(the_plan, results, budget)
     plot(a["rows"], a["over_budget"], a["front_index"], folder / "figures" / "error_vs_time.png",
@@ -516,7 +515,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--resolutions", type=float, nargs="+", metavar="DX", help="dx values")
     p.add_argument("--kernels", nargs="+", choices=KERNELS)
     p.add_argument("--h-over-dx", type=float, nargs="+", metavar="H")
-    p.add_argument("--integrators", nargs="+", choices=("symplectic_euler", "leapfrog", "explicit_euler"))
+    p.add_argument("--integrators", nargs="+", choices=ALL_INTEGRATORS)
     p.add_argument("--cfl", type=float, nargs="+", metavar="C", help="dt safety factors (time.cfl, in (0, 1])")
     p.add_argument("--q-max", type=float, nargs="+", metavar="Q", help="the Gaussian's truncation radii")
     p.add_argument("--no-reference", action="store_true", help="fast engine only")
