@@ -6,6 +6,7 @@ from __future__ import annotations
 import ast
 import copy
 import itertools
+import math
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +15,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import sph
+from sph.core import registry
 from sph.core.protocol import RunDiverged
 from sph.driver.engines import make_engine
 from sph.fast.cells import cell_of, counting_sort, make_grid, n_pieces, neighbour_range
@@ -36,6 +38,8 @@ def _table(dim: int, kernel: str, formulation: str, periodic: bool, viscosity: s
     """A small box of fluid (about 150-400 particles) with the named choices."""
     dx = {1: 0.05, 2: 0.1, 3: 0.2}[dim]
     n_side = {1: 20, 2: 12, 3: 6}[dim]
+    if periodic:  # a periodic box must hold two kernel supports (the Gaussian's is 3 h, not 2 h)
+        n_side = max(n_side, math.ceil(2 * registry.support(kernel, 1.3 * dx, 3.0) / dx))
     size = n_side * dx
     table = {
         "scene": {"name": "prop", "dimension": dim, "t_end": 1.0},
@@ -98,12 +102,12 @@ def test_crosscheck_property(config, jitter, mass_spread, speed, seed):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("dim,kernel,formulation,periodic,viscosity,walls", list(itertools.product(
-    (1, 2, 3), ("gaussian", "cubic_spline", "wendland_c2", "wendland_c4"), ("lecture", "monaghan"),
-    (True, False), (None, "laplacian", "morris", "artificial"), (None, "dummy", "adami"))))
+@pytest.mark.parametrize("dim,kernel,formulation,periodic,viscosity,walls", [
+    case for case in itertools.product((1, 2, 3), tuple(registry.KERNELS), tuple(registry.FORMULATIONS),
+                                       (True, False), (None,) + tuple(registry.VISCOSITY_MODELS),
+                                       (None,) + tuple(registry.WALL_MODELS))
+    if not (case[3] and case[5])])  # walls are laid on non-periodic faces only: no such case is drawn
 def test_crosscheck_sweep(dim, kernel, formulation, periodic, viscosity, walls):
-    if periodic and walls:
-        pytest.skip("walls are laid on non-periodic faces only")
     scene = sph.parse_scene(_table(dim, kernel, formulation, periodic, viscosity, walls, gravity=not periodic))
     result = crosscheck(scene, _random_state(scene, 0.3, 0.2, 0.5, seed=dim), steps=20)
     assert result.passed, result.as_dict()
