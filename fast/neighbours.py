@@ -15,7 +15,7 @@ import numpy as np
 from numba import prange
 
 from sph.fast.cells import n_pieces, neighbour_range
-from sph.fast.rates import separation
+from sph.fast.geometry import separation
 
 
 @lru_cache(maxsize=None)

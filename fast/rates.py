@@ -19,6 +19,7 @@ import numba
 from numba import prange
 
 from sph.fast.cells import cell_index, n_pieces, neighbour_range
+from sph.fast.geometry import minimum_image, separation
 from sph.fast.kernels import shape
 
 # fastmath in the density and force loops: fused multiply-add, reciprocals, and the promise of
@@ -40,30 +41,6 @@ class Flags(NamedTuple):
     viscosity: int
     adami: bool
     clamp: bool
-
-
-@numba.njit(cache=True, inline="always")
-def minimum_image(d, box, periodic):
-    """Separation on one axis, shifted to the nearest periodic image (positions kept in the box)."""
-    if periodic:
-        if d > 0.5 * box:
-            return d - box
-        if d < -0.5 * box:
-            return d + box
-    return d
-
-
-@numba.njit(cache=True, inline="always")
-def separation(x, i, j, box, dim, px, py, pz):
-    """x_i - x_j by component (minimum image) and its squared length."""
-    d0 = minimum_image(x[i, 0] - x[j, 0], box[0], px)
-    d1 = 0.0
-    d2 = 0.0
-    if dim > 1:
-        d1 = minimum_image(x[i, 1] - x[j, 1], box[1], py)
-    if dim > 2:
-        d2 = minimum_image(x[i, 2] - x[j, 2], box[2], pz)
-    return d0, d1, d2, d0 * d0 + d1 * d1 + d2 * d2
 
 
 @numba.njit(cache=True, inline="always")
