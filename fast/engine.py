@@ -13,12 +13,13 @@ import numba
 import numpy as np
 from numba import prange
 
+from sph.core import registry
 from sph.core.protocol import Evaluation
 from sph.core.scene import Scene
 from sph.core.state import State
 from sph.fast.cells import cell_of, counting_sort, make_grid
 from sph.fast.integrate import INTEGRATORS
-from sph.fast.kernels import CODES, NORMALISATION, support_q
+from sph.fast.kernels import CODES
 from sph.fast.neighbours import build_list, max_displacement2, pair_distances2
 from sph.fast.rates import VISCOSITY_CODES, Flags, compile_passes
 
@@ -67,8 +68,8 @@ class FastEngine:
                            clamp=bool(pressure and pressure.clamp_negative))
         self.passes = compile_passes(self.flags)
         self.h = disc.h
-        self.support = support_q(kernel, disc.q_max) * disc.h
-        self.norm = NORMALISATION[kernel][dim - 1] / disc.h**dim
+        self.support = disc.support  # the registry's rule: q_max h for the Gaussian, 2 h otherwise
+        self.norm = registry.KERNELS[disc.kernel].norm(dim, disc.h)
         self.g = _pad3(effects.gravity.g if effects.gravity else ())
         self.lower = np.array(scene.domain.lower, dtype=float)
         self.upper = np.array(scene.domain.upper, dtype=float)

@@ -13,6 +13,7 @@ import numba
 import numpy as np
 from numba import prange
 
+from sph.core import registry
 from sph.core.state import State
 
 
@@ -65,4 +66,5 @@ def explicit_euler(state: State, dt: float, acceleration: Acceleration, lower, b
     kick(state.v, state.a, state.is_wall, dt)
 
 
-INTEGRATORS = {"symplectic_euler": symplectic_euler, "leapfrog": leapfrog, "explicit_euler": explicit_euler}
+# One function per registered integrator, under its registered name (a missing one fails at import).
+INTEGRATORS: dict[str, Callable[..., None]] = {name: globals()[name] for name in registry.INTEGRATORS}

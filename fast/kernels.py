@@ -1,8 +1,9 @@
 """Smoothing kernels for the fast engine, as Numba functions of q = r/h (written independently).
 
 ``shape(q, KERNEL, DIM)`` returns (w, w'/q, w'') of the dimensionless shape; the engine multiplies
-by the normalisation C_d / h^d (and 1/h^2 for the derivatives). KERNEL and DIM are compile-time
-constants in the engine's specialised loops, so only one branch survives compilation.
+by the normalisation C_d / h^d (and 1/h^2 for the derivatives), which it takes from
+``sph.core.registry`` with the support. KERNEL and DIM are compile-time constants in the engine's
+specialised loops, so only one branch survives compilation.
 Sources: Monaghan (1992) cubic spline; Wendland (1995), Dehnen & Aly (2012) Wendland C2/C4;
 the lecture's Gaussian exp(-q^2), normalised by pi^(-d/2) and truncated at q_max (not renormalised).
 """
@@ -13,22 +14,12 @@ import math
 
 import numba
 
-GAUSSIAN, CUBIC_SPLINE, WENDLAND_C2, WENDLAND_C4 = 0, 1, 2, 3
-CODES = {"gaussian": GAUSSIAN, "cubic_spline": CUBIC_SPLINE, "wendland_c2": WENDLAND_C2,
-         "wendland_c4": WENDLAND_C4}
+from sph.core import registry
 
-# C_d: W = C_d / h^d * w(q)  (docs/physics.md, Kernels)
-NORMALISATION = {
-    GAUSSIAN: (1 / math.sqrt(math.pi), 1 / math.pi, 1 / math.pi**1.5),
-    CUBIC_SPLINE: (2 / 3, 10 / (7 * math.pi), 1 / math.pi),
-    WENDLAND_C2: (5 / 8, 7 / (4 * math.pi), 21 / (16 * math.pi)),
-    WENDLAND_C4: (3 / 4, 9 / (4 * math.pi), 495 / (256 * math.pi)),
-}
-
-
-def support_q(kernel: int, q_max: float) -> float:
-    """Support radius in units of h."""
-    return q_max if kernel == GAUSSIAN else 2.0
+# The kernels as integer codes, in the registry's order (0 = gaussian, ..., 3 = wendland_c4).
+CODES = {name: code for code, name in enumerate(registry.KERNELS)}
+GAUSSIAN, CUBIC_SPLINE, WENDLAND_C2, WENDLAND_C4 = (CODES[name] for name in
+                                                    ("gaussian", "cubic_spline", "wendland_c2", "wendland_c4"))
 
 
 @numba.njit(cache=True, inline="always")

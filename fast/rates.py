@@ -18,6 +18,7 @@ from typing import NamedTuple
 import numba
 from numba import prange
 
+from sph.core import registry
 from sph.fast.cells import cell_index, n_pieces, neighbour_range
 from sph.fast.geometry import minimum_image, separation
 from sph.fast.kernels import shape
@@ -26,8 +27,10 @@ from sph.fast.kernels import shape
 # finite inputs (the run driver checks finiteness outside these loops). No "reassoc": the sums keep
 # the order written, so the cross-check with the reference stays near 1e-15.
 FASTMATH = {"contract", "arcp", "nsz", "nnan", "ninf"}
-NO_VISCOSITY, LAPLACIAN, MORRIS, ARTIFICIAL = 0, 1, 2, 3
-VISCOSITY_CODES = {None: NO_VISCOSITY, "laplacian": LAPLACIAN, "morris": MORRIS, "artificial": ARTIFICIAL}
+# Viscosity models as integer codes, in the registry's order; 0 = the scene names no viscosity.
+NO_VISCOSITY = 0
+VISCOSITY_CODES = {None: NO_VISCOSITY, **{name: code for code, name in enumerate(registry.VISCOSITY_MODELS, 1)}}
+LAPLACIAN, MORRIS, ARTIFICIAL = (VISCOSITY_CODES[name] for name in ("laplacian", "morris", "artificial"))
 
 
 class Flags(NamedTuple):
