@@ -1,8 +1,9 @@
 """The fast engine: the reference's physics on cell lists, O(N), parallel (docs/architecture.md).
 
 Each force evaluation bins the particles into cells, sorts the state into cell order (the State
-keeps every particle's ``id``, so outputs are compared by id), then runs the specialised passes of
-``fast.rates``: density, EOS, walls, forces. Only the effects the scene names are compiled in.
+keeps every particle's ``id``, so outputs are compared by id), then runs the passes that
+``sph.fast.passes`` compiles for the scene's ``Flags``: density, EOS, walls, forces. Only the effects
+the scene names are compiled in; the numbers travel as one ``Params``.
 """
 
 from __future__ import annotations
@@ -13,15 +14,14 @@ import numba
 import numpy as np
 from numba import prange
 
-from sph.core import registry
 from sph.core.protocol import Evaluation
 from sph.core.scene import Scene
 from sph.core.state import State
 from sph.fast.cells import cell_of, counting_sort, make_grid
+from sph.fast.flags import flags_for, params_for
 from sph.fast.integrate import INTEGRATORS
-from sph.fast.kernels import CODES
 from sph.fast.neighbours import build_list, max_displacement2, pair_distances2
-from sph.fast.rates import VISCOSITY_CODES, Flags, compile_passes
+from sph.fast.passes import compile_passes
 
 SKIN = 0.15  # neighbour-list skin as a fraction of the kernel support
 
@@ -55,30 +55,15 @@ class FastEngine:
 
     def __init__(self, scene: Scene):
         self.scene = scene
-        disc, effects = scene.discretisation, scene.effects
-        dim = scene.dim
-        kernel = CODES[disc.kernel]
-        periodic = tuple(bool(p) for p in scene.periodic) + (False,) * (3 - dim)
-        pressure = effects.pressure
-        self.flags = Flags(kernel=kernel, dim=dim, periodic=periodic,
-                           lecture=disc.formulation == "lecture", pressure=pressure is not None,
-                           gravity=effects.gravity is not None,
-                           viscosity=VISCOSITY_CODES[effects.viscosity.model if effects.viscosity else None],
-                           adami=scene.walls is not None and scene.walls.model == "adami",
-                           clamp=bool(pressure and pressure.clamp_negative))
+        self.flags = flags_for(scene)
         self.passes = compile_passes(self.flags)
-        self.h = disc.h
-        self.support = disc.support  # the registry's rule: q_max h for the Gaussian, 2 h otherwise
-        self.norm = registry.KERNELS[disc.kernel].norm(dim, disc.h)
-        self.g = _pad3(effects.gravity.g if effects.gravity else ())
+        self.params = params_for(scene)
+        self.support = scene.discretisation.support
+        gravity = scene.effects.gravity
+        self.g = _pad3(gravity.g if gravity else ())
         self.lower = np.array(scene.domain.lower, dtype=float)
         self.upper = np.array(scene.domain.upper, dtype=float)
         self.box = _pad3(np.where(scene.periodic, self.upper - self.lower, 0.0))
-        self.eos = (scene.fluid.rho0, scene.k, pressure.gamma if pressure else 7.0,
-                    pressure.background if pressure else 0.0)
-        visc = effects.viscosity
-        self.mu = float(visc.mu or 0.0) if visc else 0.0
-        self.alpha = float(visc.alpha or 0.0) if visc else 0.0
         self.integrator = INTEGRATORS[scene.time.integrator]
         self.skin = SKIN * self.support
         self._cache: dict | None = None
@@ -146,25 +131,24 @@ class FastEngine:
 
     # -- steps 1-3 ------------------------------------------------------------------------------
     def _rates(self, state: State, offsets, neighbours):
-        density, pressure, per_particle, adami_walls, forces, _ = self.passes
-        support2 = self.support**2
+        """rho, p and a of the (cell-sorted) state over the neighbour list."""
+        passes, params = self.passes, self.params
         n, dim = state.x.shape
         rho = np.empty(n)
-        density(state.x, state.m, offsets, neighbours, self.box, self.h, self.norm, support2, rho)
+        passes.density(state.x, state.m, offsets, neighbours, self.box, params, rho)
         p = np.zeros(n)
-        rho0, k, gamma, background = self.eos
         if self.flags.pressure:
-            pressure(rho, rho0, k, gamma, background, p)
+            passes.pressure(rho, params, p)
         v = state.v
         if self.flags.adami:
             v = state.v.copy()
-            adami_walls(state.x, state.v, rho, p, state.is_wall, offsets, neighbours, self.box,
-                        self.h, self.norm, support2, self.g, rho0, k, gamma, background, v)
+            passes.walls(state.x, state.v, rho, p, state.is_wall, offsets, neighbours, self.box, self.g,
+                         params, v)
         V, p_over_rho2 = np.empty(n), np.empty(n)
-        per_particle(state.m, rho, p, V, p_over_rho2)
+        passes.per_particle(state.m, rho, p, V, p_over_rho2)
         a = np.empty((n, dim))
-        forces(state.x, v, state.m, rho, p, V, p_over_rho2, state.is_wall, offsets, neighbours, self.box, self.h,
-               self.norm, support2, self.g, self.mu, self.alpha, self.scene.c0, a)
+        passes.forces(state.x, v, state.m, rho, p, V, p_over_rho2, state.is_wall, offsets, neighbours,
+                      self.box, self.g, params, a)
         return rho, p, a
 
     def acceleration(self, state: State) -> np.ndarray:
@@ -203,8 +187,7 @@ class FastEngine:
         V = np.where(work.is_wall, 0.0, work.m / rho)
         values = np.ascontiguousarray(np.column_stack([work.v, rho, p]))
         out = np.empty((len(points), values.shape[1] + 1))
-        interpolate = self.passes[5]
-        interpolate(np.ascontiguousarray(points, dtype=float), work.x, V, values, grid.lower, grid.edge,
-                    grid.count, start, grid.periodic, self.box, self.h, self.norm, self.support**2, out, shepard)
+        self.passes.interpolate(np.ascontiguousarray(points, dtype=float), work.x, V, values, grid.lower,
+                                grid.edge, grid.count, start, grid.periodic, self.box, self.params, out, shepard)
         return {"velocity": out[:, :dim], "density": out[:, dim], "pressure": out[:, dim + 1],
                 "shepard": out[:, dim + 2]}

@@ -1,0 +1,76 @@
+"""What a scene selects as code (``Flags``, compile-time constants) and what it passes as numbers
+(``Params``, run-time arguments) to the fast engine's passes (docs/architecture.md, the fast engine).
+
+One compilation per distinct ``Flags`` value: every flag is a closure constant of the passes, so
+Numba/LLVM remove the branches of effects the scene does not name. ``Params`` travels by value (a
+tuple of floats), so changing dx or c0 does not recompile.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+from sph.core import registry
+from sph.core.scene import Scene
+from sph.fast.kernels import CODES
+
+# fastmath in the density and force loops: fused multiply-add, reciprocals, and the promise of
+# finite inputs (the run driver checks finiteness outside these loops). No "reassoc": the sums keep
+# the order written, so the cross-check with the reference stays near 1e-15.
+FASTMATH = {"contract", "arcp", "nsz", "nnan", "ninf"}
+
+# Viscosity models as integer codes, in the registry's order; 0 = the scene names no viscosity.
+NO_VISCOSITY = 0
+VISCOSITY_CODES = {None: NO_VISCOSITY, **{name: code for code, name in enumerate(registry.VISCOSITY_MODELS, 1)}}
+LAPLACIAN, MORRIS, ARTIFICIAL = (VISCOSITY_CODES[name] for name in ("laplacian", "morris", "artificial"))
+
+
+class Flags(NamedTuple):
+    """Everything that selects code rather than numbers; one compilation per distinct value."""
+    kernel: int
+    dim: int
+    periodic: tuple[bool, bool, bool]
+    lecture: bool      # formulation: lecture (True) or monaghan
+    pressure: bool
+    gravity: bool
+    viscosity: int
+    adami: bool
+    clamp: bool
+
+
+class Params(NamedTuple):
+    """The run-time numbers of the passes (SI units); gravity travels apart, as a (3,) array."""
+    h: float
+    norm: float        # sigma_d = C_d / h^d
+    support2: float    # squared kernel support
+    mu: float          # dynamic viscosity (laplacian, morris)
+    alpha: float       # artificial viscosity
+    c0: float
+    rho0: float
+    k: float
+    gamma: float
+    background: float
+
+
+def flags_for(scene: Scene) -> Flags:
+    """The compile-time choices of a scene."""
+    effects, pressure, viscosity = scene.effects, scene.effects.pressure, scene.effects.viscosity
+    periodic = tuple(bool(p) for p in scene.periodic) + (False,) * (3 - scene.dim)
+    return Flags(kernel=CODES[scene.discretisation.kernel], dim=scene.dim, periodic=periodic,
+                 lecture=scene.discretisation.formulation == "lecture", pressure=pressure is not None,
+                 gravity=effects.gravity is not None,
+                 viscosity=VISCOSITY_CODES[viscosity.model if viscosity else None],
+                 adami=scene.walls is not None and scene.walls.model == "adami",
+                 clamp=bool(pressure and pressure.clamp_negative))
+
+
+def params_for(scene: Scene) -> Params:
+    """The run-time numbers of a scene; the kernel's normalisation and support are the registry's."""
+    disc, pressure, viscosity = scene.discretisation, scene.effects.pressure, scene.effects.viscosity
+    return Params(h=float(disc.h), norm=float(registry.KERNELS[disc.kernel].norm(scene.dim, disc.h)),
+                  support2=float(disc.support**2),
+                  mu=float(viscosity.mu or 0.0) if viscosity else 0.0,
+                  alpha=float(viscosity.alpha or 0.0) if viscosity else 0.0,
+                  c0=float(scene.c0), rho0=float(scene.fluid.rho0), k=float(scene.k),
+                  gamma=float(pressure.gamma) if pressure else 7.0,
+                  background=float(pressure.background) if pressure else 0.0)

@@ -1,0 +1,161 @@
+"""Lecture step 3 for the fast engine: one inlined pair function per force term, named as in
+reference/forces.py, and the loop that composes them under the compile-time flags.
+
+Notation (docs/physics.md): x_ij = x_i - x_j, v_ij = v_i - v_j, V_j = m_j / rho_j,
+gradW_ij = (W'(r)/r) x_ij, lapW_ij = W'' + (d-1) W'/r (slip 3). Accelerations a_i = f_i / rho_i
+(slip 1). A term along gradW_ij returns the scalar c_ij of its share a_i += c_ij x_ij; a term along
+the velocities returns its share of a_i by component. The loop adds them in one fixed order (the
+velocity terms, then all c_ij through one coefficient times x_ij); fastmath fuses multiply-adds, so
+another grouping of the same sums would change the last bits (docs/architecture.md, the fast
+engine's performance notes).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+from numba import prange
+
+from sph.fast.flags import ARTIFICIAL, FASTMATH, LAPLACIAN, MORRIS, Flags
+from sph.fast.geometry import separation
+from sph.fast.kernels import shape
+
+
+@numba.njit(cache=True, inline="always")
+def gravity(g):
+    """f_i = rho_i g, so a_i = g (lecture step 3, first term)."""
+    return g[0], g[1], g[2]
+
+
+@numba.njit(cache=True, inline="always")
+def pressure_lecture(p_i, V_i, p_j, V_j, rho_i, dW_r):
+    """f_i = -sum_j 1/2 (p_i V_i + p_j V_j) gradW_ij (lecture step 3); a_i = f_i / rho_i. Returns c_ij."""
+    return -(0.5 * (p_i * V_i + p_j * V_j) * dW_r / rho_i)
+
+
+@numba.njit(cache=True, inline="always")
+def pressure_monaghan(m_j, p_over_rho2_i, p_over_rho2_j, dW_r):
+    """a_i = -sum_j m_j (p_i/rho_i^2 + p_j/rho_j^2) gradW_ij (Monaghan 1992, eq. 3.3). Returns c_ij."""
+    return -(m_j * (p_over_rho2_i + p_over_rho2_j) * dW_r)
+
+
+@numba.njit(cache=True, inline="always")
+def viscosity_laplacian(mu, lapW, rho_i, V_i, V_j, v_i, v_j):
+    """f_i = sum_j mu/2 (v_j V_j - v_i V_i) lapW_ij (lecture step 3, last term); a_i = f_i / rho_i."""
+    factor = 0.5 * mu * lapW / rho_i
+    return (factor * (v_j[0] * V_j - v_i[0] * V_i), factor * (v_j[1] * V_j - v_i[1] * V_i),
+            factor * (v_j[2] * V_j - v_i[2] * V_i))
+
+
+@numba.njit(cache=True, inline="always")
+def viscosity_laplacian_symmetric(mu, lapW, rho_i, V_j, v_ij):
+    """a_i = mu/rho_i sum_j V_j (v_j - v_i) lapW_ij: the monaghan formulation's Laplacian viscosity
+    (Mueller, Charypar & Gross 2003, Proc. SCA), pair force antisymmetric for any masses."""
+    factor = -mu * V_j * lapW / rho_i  # times v_ij = v_i - v_j
+    return factor * v_ij[0], factor * v_ij[1], factor * v_ij[2]
+
+
+@numba.njit(cache=True, inline="always")
+def viscosity_morris(m_j, mu, rho_i, rho_j, r2, dW_r, eta2, v_ij):
+    """a_i = sum_j m_j (mu_i + mu_j)/(rho_i rho_j) (x_ij . gradW_ij)/(r_ij^2 + 0.01 h^2) v_ij
+    (Morris, Fox & Zhu 1997, J. Comput. Phys. 136, 214, eq. 8; constant mu); eta2 = 0.01 h^2."""
+    factor = m_j * 2.0 * mu / (rho_i * rho_j) * (r2 * dW_r) / (r2 + eta2)  # x_ij . gradW_ij = r^2 W'/r
+    return factor * v_ij[0], factor * v_ij[1], factor * v_ij[2]
+
+
+@numba.njit(cache=True, inline="always")
+def viscosity_artificial(coef, m_j, alpha, c0, h, eta2, rho_i, rho_j, r2, dW_r, v_ij, x_ij):
+    """a_i = -sum_j m_j Pi_ij gradW_ij, Pi_ij = -alpha c0 mu_ij / rho_ij for v_ij . x_ij < 0 (else 0),
+    mu_ij = h v_ij . x_ij / (r_ij^2 + 0.01 h^2), rho_ij = (rho_i + rho_j)/2 (Monaghan 1992, Annu. Rev.
+    Astron. Astrophys. 30, 543, eq. 4.1 with beta = 0 and c0 as the sound speed).
+
+    Returns coef + c_ij for an approaching pair and coef itself otherwise: adding nothing rather
+    than 0.0 keeps the branch that skips receding pairs (and the loop's bits)."""
+    v_dot_x = v_ij[0] * x_ij[0] + v_ij[1] * x_ij[1] + v_ij[2] * x_ij[2]
+    if v_dot_x < 0.0:
+        mu_ij = h * v_dot_x / (r2 + eta2)
+        pi_ij = -alpha * c0 * mu_ij / (0.5 * (rho_i + rho_j))
+        return coef - m_j * pi_ij * dW_r
+    return coef
+
+
+@numba.njit(cache=True, parallel=True)
+def per_particle(m, rho, p, V, p_over_rho2):
+    """V_i = m_i / rho_i and p_i / rho_i^2, once per evaluation instead of once per pair."""
+    for i in prange(len(m)):
+        V[i] = m[i] / rho[i]
+        p_over_rho2[i] = p[i] / (rho[i] * rho[i])
+
+
+def compile_forces(flags: Flags):
+    """The force pass for one set of flags: only the terms of the effects the scene names."""
+    KERNEL, DIM = flags.kernel, flags.dim
+    PX, PY, PZ = flags.periodic
+    LECTURE, PRESSURE, GRAVITY, VISCOSITY = flags.lecture, flags.pressure, flags.gravity, flags.viscosity
+
+    @numba.njit(cache=True, parallel=True, fastmath=FASTMATH)
+    def forces(x, v, m, rho, p, V, p_over_rho2, is_wall, offsets, neighbours, box, g, params, a):
+        """a_i = gravity + pressure term + viscosity term for every fluid particle i, 0 for walls
+        (``v`` holds the velocities the wall model gives the wall particles)."""
+        h, norm, support2 = params.h, params.norm, params.support2
+        mu, alpha, c0 = params.mu, params.alpha, params.c0
+        grad_norm = norm / (h * h)  # W'/r = C_d / h^(d+2) * (w'/q)
+        eta2 = 0.01 * h * h
+        for i in prange(len(m)):
+            a0 = 0.0
+            a1 = 0.0
+            a2 = 0.0
+            if is_wall[i]:
+                for comp in range(DIM):
+                    a[i, comp] = 0.0
+                continue
+            rho_i = rho[i]
+            V_i = V[i]
+            v_i = (v[i, 0], v[i, 1] if DIM > 1 else 0.0, v[i, 2] if DIM > 2 else 0.0)
+            for t in range(offsets[i], offsets[i + 1]):
+                j = neighbours[t]
+                d0, d1, d2, r2 = separation(x, i, j, box, DIM, PX, PY, PZ)
+                if r2 >= support2:
+                    continue
+                w, dw_q, d2w = shape(math.sqrt(r2) / h, KERNEL, DIM)
+                dW_r = dw_q * grad_norm  # W'(r)/r
+                rho_j = rho[j]
+                v_j = (v[j, 0], v[j, 1] if DIM > 1 else 0.0, v[j, 2] if DIM > 2 else 0.0)
+                v_ij = (v_i[0] - v_j[0], v_i[1] - v_j[1], v_i[2] - v_j[2])
+                coef = 0.0  # a_i += coef x_ij: the terms along gradW_ij
+                along_v = (0.0, 0.0, 0.0)  # a_i += along_v: the terms along the velocities
+                if PRESSURE:
+                    if LECTURE:
+                        coef += pressure_lecture(p[i], V_i, p[j], V[j], rho_i, dW_r)
+                    else:
+                        coef += pressure_monaghan(m[j], p_over_rho2[i], p_over_rho2[j], dW_r)
+                if VISCOSITY == LAPLACIAN:
+                    lapW = (d2w + (DIM - 1) * dw_q) * grad_norm  # W'' + (d-1) W'/r
+                    if LECTURE:
+                        along_v = viscosity_laplacian(mu, lapW, rho_i, V_i, V[j], v_i, v_j)
+                    else:
+                        along_v = viscosity_laplacian_symmetric(mu, lapW, rho_i, V[j], v_ij)
+                elif VISCOSITY == MORRIS:
+                    along_v = viscosity_morris(m[j], mu, rho_i, rho_j, r2, dW_r, eta2, v_ij)
+                elif VISCOSITY == ARTIFICIAL:
+                    coef = viscosity_artificial(coef, m[j], alpha, c0, h, eta2, rho_i, rho_j, r2, dW_r, v_ij,
+                                                (d0, d1, d2))
+                a0 += along_v[0]
+                a1 += along_v[1]
+                a2 += along_v[2]
+                a0 += coef * d0
+                a1 += coef * d1
+                a2 += coef * d2
+            if GRAVITY:
+                g0, g1, g2 = gravity(g)
+                a0 += g0
+                a1 += g1
+                a2 += g2
+            a[i, 0] = a0
+            if DIM > 1:
+                a[i, 1] = a1
+            if DIM > 2:
+                a[i, 2] = a2
+
+    return forces

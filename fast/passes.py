@@ -1,0 +1,38 @@
+"""The fast engine's passes for one set of flags, composed once per ``Flags`` value: density
+(lecture step 1), EOS (step 2), Adami walls, per-particle volumes, forces (step 3) and the step-6
+interpolation, as gather loops parallel over particles (no atomics).
+
+Every flag is a closure constant of the loops, so Numba/LLVM remove the branches of effects the
+scene does not name: a scene without viscosity runs a loop with no viscosity code in it. The
+numbers travel as ``Params`` (run-time arguments), so changing dx or c0 does not recompile.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from typing import Callable, NamedTuple
+
+from sph.fast.density import compile_density
+from sph.fast.eos import compile_pressure
+from sph.fast.flags import Flags
+from sph.fast.forces import compile_forces, per_particle
+from sph.fast.interpolate import compile_interpolate
+from sph.fast.walls import compile_walls
+
+
+class Passes(NamedTuple):
+    """The compiled loops (compiled on first call, cached on disk), with their arguments."""
+    density: Callable       # (x, m, offsets, neighbours, box, params, rho)
+    pressure: Callable      # (rho, params, p)
+    walls: Callable         # Adami: (x, v, rho, p, is_wall, offsets, neighbours, box, g, params, v_eff)
+    per_particle: Callable  # (m, rho, p, V, p_over_rho2)
+    forces: Callable        # (x, v, m, rho, p, V, p_over_rho2, is_wall, offsets, neighbours, box, g, params, a)
+    interpolate: Callable   # (points, x, V, values, cell_lower, edge, count, start, periodic, box, params, out, shepard)
+
+
+@lru_cache(maxsize=None)
+def compile_passes(flags: Flags) -> Passes:
+    """The specialised loops for one set of flags."""
+    return Passes(density=compile_density(flags), pressure=compile_pressure(flags), walls=compile_walls(flags),
+                  per_particle=per_particle, forces=compile_forces(flags),
+                  interpolate=compile_interpolate(flags))
