@@ -4,6 +4,7 @@ included (docs/physics.md, The method as implemented)."""
 from __future__ import annotations
 
 import math
+from typing import Callable
 
 import numba
 from numba import prange
@@ -19,7 +20,7 @@ def summation_density(m_j, W_ij):
     return m_j * W_ij
 
 
-def compile_density(flags: Flags):
+def compile_density(flags: Flags) -> Callable:
     """The density pass for one set of flags: rho_i for every particle, fluid and wall alike."""
     KERNEL, DIM = flags.kernel, flags.dim
     PX, PY, PZ = flags.periodic

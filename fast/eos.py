@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+from typing import Callable
+
 import numba
 from numba import prange
 
@@ -27,7 +29,7 @@ def tait_density(p, rho0, k, gamma, background):
     return rho0 * max((p - background) / k + 1.0, 1e-12) ** (1.0 / gamma)
 
 
-def compile_pressure(flags: Flags):
+def compile_pressure(flags: Flags) -> Callable:
     """The EOS pass for one set of flags (the clamp at zero compiled in where the scene asks)."""
     CLAMP = flags.clamp
 

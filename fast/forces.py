@@ -13,6 +13,7 @@ engine's performance notes).
 from __future__ import annotations
 
 import math
+from typing import Callable
 
 import numba
 from numba import prange
@@ -88,7 +89,7 @@ def per_particle(m, rho, p, V, p_over_rho2):
         p_over_rho2[i] = p[i] / (rho[i] * rho[i])
 
 
-def compile_forces(flags: Flags):
+def compile_forces(flags: Flags) -> Callable:
     """The force pass for one set of flags: only the terms of the effects the scene names."""
     KERNEL, DIM = flags.kernel, flags.dim
     PX, PY, PZ = flags.periodic

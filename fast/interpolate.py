@@ -4,6 +4,7 @@ the cell list (docs/physics.md, The method as implemented)."""
 from __future__ import annotations
 
 import math
+from typing import Callable
 
 import numba
 from numba import prange
@@ -14,7 +15,7 @@ from sph.fast.geometry import minimum_image
 from sph.fast.kernels import shape
 
 
-def compile_interpolate(flags: Flags):
+def compile_interpolate(flags: Flags) -> Callable:
     """The interpolation pass for one set of flags (kernel, dimension, periodic axes)."""
     KERNEL, DIM = flags.kernel, flags.dim
     PX, PY, PZ = flags.periodic

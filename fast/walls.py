@@ -5,6 +5,7 @@ axes). Dummy walls need no pass: they take summation density, the EOS and zero v
 from __future__ import annotations
 
 import math
+from typing import Callable
 
 import numba
 from numba import prange
@@ -27,7 +28,7 @@ def adami_walls(p_f, rho_f, v_f, x_wf, g, W_wf):
     return pressure, v_f[0] * W_wf, v_f[1] * W_wf, v_f[2] * W_wf
 
 
-def compile_walls(flags: Flags):
+def compile_walls(flags: Flags) -> Callable:
     """The Adami wall pass for one set of flags."""
     KERNEL, DIM = flags.kernel, flags.dim
     PX, PY, PZ = flags.periodic
