@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from scene_files import TINY
+
 from sph.core import registry
 from sph.core.scene import parse_scene
 from sph.core.schema import SceneError

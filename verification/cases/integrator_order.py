@@ -15,16 +15,8 @@ import math
 import numpy as np
 
 from sph.driver.plotting import pyplot
-from sph.verification.case import (
-    Check,
-    Context,
-    Outcome,
-    markdown_table,
-    order_fit,
-    pairwise_orders,
-    save_figure,
-    single_thread,
-)
+from sph.verification.case import (Check, Context, Outcome, markdown_table, order_fit, pairwise_orders,
+                                   save_figure, single_thread)
 from sph.verification.cases import energy
 
 NAME = "integrator_order"

@@ -45,16 +45,8 @@ from sph.core.registry import support
 from sph.core.scene import Scene
 from sph.driver.plotting import pyplot
 from sph.driver.result import RunResult
-from sph.verification.case import (
-    SCENES,
-    Check,
-    Context,
-    Outcome,
-    markdown_table,
-    point_overrides,
-    save_figure,
-    timed_simulation,
-)
+from sph.verification.case import (SCENES, Check, Context, Outcome, markdown_table, point_overrides, save_figure,
+                                   timed_simulation)
 
 NAME = "poiseuille"
 TITLE = "Poiseuille start-up flow against the series solution (Morris, Fox & Zhu 1997)"

@@ -46,17 +46,8 @@ from sph.core.scene import Scene
 from sph.driver.engines import make_engine
 from sph.driver.plotting import pyplot
 from sph.driver.result import RunResult
-from sph.verification.case import (
-    SCENES,
-    Check,
-    Context,
-    Outcome,
-    markdown_table,
-    point_overrides,
-    save_figure,
-    single_thread,
-    timed_simulation,
-)
+from sph.verification.case import (SCENES, Check, Context, Outcome, markdown_table, point_overrides, save_figure,
+                                   single_thread, timed_simulation)
 
 NAME = "taylor_green"
 TITLE = ("Taylor-Green vortex, Re = 100: decay of the kinetic energy and max|v| against exp(-16 pi^2 t/Re) "
