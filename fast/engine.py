@@ -16,7 +16,7 @@ from numba import prange
 
 from sph.core.protocol import Evaluation
 from sph.core.scene import Scene
-from sph.core.state import State
+from sph.core.state import State, ball_count, state_bytes
 from sph.fast.cells import cell_of, counting_sort, make_grid
 from sph.fast.flags import flags_for, params_for
 from sph.fast.integrate import INTEGRATORS
@@ -71,7 +71,14 @@ class FastEngine:
         self.last_rho: np.ndarray | None = None  # density of the latest acceleration, in state order
 
     def check_size(self, n: int) -> None:
-        """The fast engine takes any N that fits in memory."""
+        """The fast engine takes any N that fits in memory (the preflight checks that)."""
+
+    def memory_bytes(self, n: int) -> int:
+        """The state, the neighbour list (4 bytes an entry within support + skin, counted and then
+        filled), its offsets, counts, cells and the positions it was built at."""
+        d = self.scene.dim
+        entries = n * ball_count(d, self.support + self.skin, self.scene.discretisation.dx)
+        return int(state_bytes(n, d) + 4 * entries + n * 8 * (3 + d))
 
     # -- cells and neighbour lists -------------------------------------------------------------
     def _sort(self, state: State, reach: float):

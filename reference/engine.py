@@ -17,7 +17,7 @@ import numpy as np
 from sph.core import registry
 from sph.core.protocol import Evaluation
 from sph.core.scene import Scene, Viscosity
-from sph.core.state import State
+from sph.core.state import State, ball_count, state_bytes
 from sph.reference import forces
 from sph.reference.density import summation_density
 from sph.reference.eos import tait_pressure
@@ -25,7 +25,7 @@ from sph.reference.forces import Fields
 from sph.reference.integrate import INTEGRATORS
 from sph.reference.interpolate import interpolate
 from sph.reference.kernels import make_kernel
-from sph.reference.pairs import Pairs, find_pairs
+from sph.reference.pairs import CHUNK_BYTES, Pairs, find_pairs
 from sph.reference.walls import adami_model, at_rest
 
 
@@ -126,7 +126,13 @@ class ReferenceEngine:
         raise TooManyParticles(
             f"the reference engine is O(N^2) and takes N <= {self.MAX_PARTICLES:,}; this scene has "
             f"N = {n:,}, i.e. {n * n:.2e} pair distances a step ({whole:.1f} GiB if held at once, "
-            f"processed in 256 MiB chunks). Use --engine fast")
+            f"processed in 256 MiB chunks)")
+
+    def memory_bytes(self, n: int) -> int:
+        """The state, every pair's i, j, x_ij, r, W, grad W and a term's temporaries, the search chunks."""
+        d = self.scene.dim
+        pairs = n * ball_count(d, self.kernel.support, self.scene.discretisation.dx)
+        return int(state_bytes(n, d) + pairs * 8 * (6 + 4 * d) + CHUNK_BYTES)
 
     def find_pairs(self, state: State) -> Pairs:
         """Lecture step 1, the neighbours: every pair closer than the kernel's support (minimum image)."""

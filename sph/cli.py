@@ -9,7 +9,9 @@ import sys
 from sph.core.protocol import RunDiverged, RunInterrupted
 from sph.core.scene import load_scene, parse_overrides
 from sph.core.schema import SceneError
+from sph.driver import options
 from sph.driver.engines import ENGINES
+from sph.driver.options import Parser
 from sph.driver.run import resume, simulate
 from sph.explain import add_parser as add_explain_parser
 from sph.verification.bench import SIZES, bench
@@ -25,7 +27,7 @@ EXIT_INTERRUPTED = 130  # as the shell reports a Ctrl-C
 
 def cmd_run(args: argparse.Namespace) -> int:
     if args.resume is not None:
-        if args.scene is not None or args.set or args.allow_unstable_dt:
+        if args.scene is not None or args.set or args.allow_unstable_dt or args.allow_large:
             raise SceneError("--resume", "continues a run as it was: give only the run folder "
                              "(and optionally --t-end to extend it)")
         result = resume(args.resume, t_end=args.t_end, progress=not args.quiet)
@@ -38,7 +40,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         if args.allow_unstable_dt:
             overrides["time.allow_unstable_dt"] = "true"
         scene = load_scene(args.scene, overrides)
-        result = simulate(scene, engine=args.engine, out=args.out, progress=not args.quiet)
+        result = simulate(scene, engine=args.engine, out=args.out, progress=not args.quiet,
+                          allow_large=args.allow_large)
     s, scene = result.summary, result.scene
     print(f"{scene.scene.name}: {s['steps']} steps, {s['particles']} particles, "
           f"{s['wall_time_s']:.1f} s on the {result.engine} engine")
@@ -51,8 +54,6 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def cmd_bench(args: argparse.Namespace) -> int:
     sizes = tuple(args.sizes) if args.sizes else SIZES[args.dim]
-    if any(n < 100 for n in sizes):
-        raise ValueError("--sizes: each size must be at least 100 particles")
     bench(dim=args.dim, sizes=sizes, threads=args.threads, steps=args.steps, out=args.out,
           reference=not args.no_reference)
     return 0
@@ -78,7 +79,7 @@ def cmd_verify(args: argparse.Namespace) -> int:
 
 
 def parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="sph", description="Weakly compressible SPH: reference and fast engines, "
+    ap = Parser(prog="sph", description="Weakly compressible SPH: reference and fast engines, "
                                  "verification and reports.")
     sub = ap.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="simulate a scene and write a run folder")
@@ -92,15 +93,17 @@ def parser() -> argparse.ArgumentParser:
     run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                      help="override any scene key, e.g. --set discretisation.dx=0.01 (validated like the file)")
     run.add_argument("--allow-unstable-dt", action="store_true", help="accept a fixed dt above the stability bound")
+    run.add_argument("--allow-large", action="store_true",
+                     help="go past the preflight's memory and step limits (a run that may not fit or end)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.set_defaults(func=cmd_run)
 
     bench = sub.add_parser("bench", help="time both engines on the dam break at growing N")
     bench.add_argument("--dim", type=int, choices=(2, 3), default=2)
-    bench.add_argument("--sizes", type=float, nargs="+", metavar="N",
+    bench.add_argument("--sizes", type=options.real(99.5, 1e9), nargs="+", metavar="N",
                        help="particle counts (default 2-D: 1e4 3e4 1e5 3e5 1e6; 3-D: 1e4 3e4 1e5 3e5)")
-    bench.add_argument("--threads", type=int, default=None, help="Numba threads (default: all cores)")
-    bench.add_argument("--steps", type=int, default=10, help="warm steps timed per size (median)")
+    bench.add_argument("--threads", type=options.threads, default=None, help="Numba threads (default: all cores)")
+    bench.add_argument("--steps", type=options.steps, default=10, help="warm steps timed per size (median)")
     bench.add_argument("--no-reference", action="store_true", help="skip the reference engine")
     bench.add_argument("--out", default="reports", help="parent folder of the run folder")
     bench.set_defaults(func=cmd_bench)
@@ -117,7 +120,7 @@ def parser() -> argparse.ArgumentParser:
 
     cross = sub.add_parser("crosscheck", help="reference and fast engine on the same scene must agree")
     cross.add_argument("scenes", nargs="+", help="scene files")
-    cross.add_argument("--steps", type=int, default=50)
+    cross.add_argument("--steps", type=options.steps, default=50, help="steps compared (default 50)")
     cross.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     cross.set_defaults(func=cmd_crosscheck)
 
@@ -148,7 +151,7 @@ def main(argv: list[str] | None = None) -> int:
     except SceneError as e:
         # name the scene file too, unless the message is about the file itself (and names it)
         scene = getattr(args, "scene", None)
-        _error(f"{scene}: {e}" if e.path and scene else e)
+        _error(f"{scene}: {e}" if e.path and scene and e.path not in ("--out", "--resume") else e)
         return EXIT_BAD_INPUT
     except ValueError as e:  # engine refusals (size, unknown engine) are input problems too
         _error(e)

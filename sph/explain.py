@@ -25,8 +25,10 @@ import numpy as np
 
 from sph.core.protocol import RunDiverged
 from sph.core.scene import Scene, load_scene, parse_overrides
-from sph.core.state import State, make_state
+from sph.core.state import State, lattice_count, make_state
 from sph.core.timestep import check_fixed_dt
+from sph.driver import options
+from sph.driver.preflight import preflight
 from sph.driver.run import time_step
 from sph.reference.engine import ReferenceEngine, Term
 from sph.reference.eos import tait_pressure
@@ -43,9 +45,8 @@ TOLERANCE = 1e-10
 # ---- shrinking a scene ---------------------------------------------------------------------------
 
 def _fluid_count(scene: Scene, dx: float) -> int:
-    """Fluid particles the scene's lattice blocks hold at spacing dx (as sph.core.state.lattice lays them)."""
-    return sum(math.prod(max(1, int(round((hi - lo) / dx))) for lo, hi in zip(b.lower, b.upper))
-               for b in scene.fluid.block)
+    """Fluid particles the scene's lattice blocks hold at spacing dx."""
+    return sum(lattice_count(b.lower, b.upper, dx) for b in scene.fluid.block)
 
 
 def _fits(scene: Scene, dx: float) -> bool:
@@ -74,7 +75,7 @@ def shrink(path: str | Path, particles: int = DEFAULT_PARTICLES,
         raise ValueError(f"--particles must be at least 1, got {particles}")
     base = load_scene(path, overrides)
     if "discretisation.dx" in overrides or not base.fluid.block:
-        return base, make_state(base)
+        return base, _built(base)
     dx0 = base.discretisation.dx
     candidates = sorted(DX_FACTORS, key=lambda f: (not _fits(base, f * dx0),
                                                    abs(math.log(_fluid_count(base, f * dx0) / particles))))
@@ -94,7 +95,15 @@ def shrink(path: str | Path, particles: int = DEFAULT_PARTICLES,
             continue
         if state.n <= ReferenceEngine.MAX_PARTICLES:
             return scene, state
-    return base, make_state(base)
+    return base, _built(base)
+
+
+def _built(scene: Scene) -> State:
+    """The scene's state, after the preflight (explain runs the reference engine, whatever its size)."""
+    way_out = "choose a coarser discretisation.dx, or leave it out and explain picks one"
+    preflight(scene, ReferenceEngine(scene), advice="explain runs the reference engine; " + way_out,
+              way_out=way_out, steps=False)
+    return make_state(scene)
 
 
 # ---- one step, piece by piece --------------------------------------------------------------------
@@ -446,11 +455,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                                    "each force term, the velocity and position update, the interpolated velocity "
                                    "(lecture section 14.3, steps 1-6; docs/guide.md).")
     p.add_argument("scene", help="a scene file (TOML), e.g. scenes/hydrostatic_2d.toml")
-    p.add_argument("--particles", type=int, default=DEFAULT_PARTICLES, metavar="N",
+    p.add_argument("--particles", type=options.whole(1, 10**6), default=DEFAULT_PARTICLES, metavar="N",
                    help=f"about N fluid particles, by a coarser (or finer) dx (default {DEFAULT_PARTICLES})")
-    p.add_argument("--step", type=int, default=0, metavar="K",
+    p.add_argument("--step", type=options.whole(0, 10**6), default=0, metavar="K",
                    help="advance K steps first, then explain step K -> K+1 (default 0)")
-    p.add_argument("--particle", type=int, default=None, metavar="ID",
+    p.add_argument("--particle", type=options.whole(0), default=None, metavar="ID",
                    help="the particle to follow (default: the fluid particle nearest the fluid's centre)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scene key, as for sph run (an explicit discretisation.dx is kept as given)")

@@ -17,10 +17,11 @@ ROOT = Path(__file__).resolve().parent.parent
 FOLDERS = {"sph": "sph", "reference": "sph.reference", "fast": "sph.fast", "verification": "sph.verification"}
 # the layers, lowest first; a module may import from its own layer and the ones below it
 LAYERS = [("core", ("sph.core",)), ("engines", ("sph.reference", "sph.fast")), ("driver", ("sph.driver",)),
-          ("studies and explain", ("sph.verification", "sph.explain")), ("cli", ("sph.cli",))]
+          ("studies and explain", ("sph.verification", "sph.explain")), ("cli", ("sph.cli",)),
+          ("entry point", ("sph.entry",))]
 # packages an import inside a function may name: heavy to import, or optional; each such import
 # carries a comment saying why it is there
-LAZY = ("matplotlib", "numba", "dask", "distributed", "sph.fast", "sph.reference")
+LAZY = ("matplotlib", "numba", "dask", "distributed", "sph.fast", "sph.reference", "sph.cli")
 
 
 def layer(module: str) -> tuple[int, str]:

@@ -80,6 +80,9 @@ BAD_SCENES = {
     "inf": (tiny(**{"scene.t_end": math.inf}), ["scene.t_end", "finite"]),
     "outside domain": (tiny(**{"fluid.block.0.lower": [-1.0, 0.0]}), ["fluid.block[0]", "outside the domain"]),
     "overlapping walls": (tiny(**{"fluid.block.0.upper": [1.2, 0.6]}), ["walls", "overlap"]),
+    "overlapping fluid blocks": (tiny(**{"fluid.block": [{"lower": [0.0, 0.0], "upper": [0.6, 0.6]},
+                                                         {"lower": [0.4, 0.0], "upper": [1.0, 0.6]}]}),
+                                 ["fluid.block[1]", "overlaps fluid.block[0]"]),
     "unstable dt": (tiny(**{"time.dt": 0.01}), ["time.dt", "stability bound", "--allow-unstable-dt"]),
     "auto dt without a bound": (tiny(**{"effects": {}, "walls": None, "time.dt": "auto"}), ["time.dt", '"auto"']),
     "bad expression": (tiny(**{"fluid.block.0.velocity": ["import os", 0.0]}), ["fluid.block[0].velocity[0]"]),
@@ -133,13 +136,16 @@ def test_bad_overrides_exit_2_like_the_file(tmp_path: Path, capsys, args: list[s
     assert not out.exists()
 
 
-def test_out_that_is_a_file_is_a_clean_error(tmp_path: Path, capsys) -> None:
+@pytest.mark.parametrize("below", ["", "sub/folder"])
+def test_out_that_is_a_file_is_bad_input(tmp_path: Path, capsys, below: str) -> None:
+    """--out naming a file (or a folder under a file) is the user's input: status 2, said so."""
     path = write_scene(tmp_path, TINY)
     (tmp_path / "out").write_text("not a folder")
-    code = main(["run", str(path), "--out", str(tmp_path / "out"), "--quiet"])
+    code = main(["run", str(path), "--out", str(tmp_path / "out" / below), "--quiet"])
     captured = capsys.readouterr()
     lines = captured.err.strip().splitlines()
-    assert code == 1 and len(lines) == 1 and lines[0].startswith("sph: error: cannot write the run folder")
+    assert code == 2 and len(lines) == 1, captured.err
+    assert lines[0].startswith(f"sph: error: --out: {tmp_path / 'out'} is a file, not a folder"), lines[0]
     assert "Traceback" not in captured.err and (tmp_path / "out").read_text() == "not a folder"
 
 

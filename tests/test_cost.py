@@ -155,9 +155,12 @@ def test_command_line(tmp_path):
     assert (folder / "report.md").is_file()
 
 
-def test_a_sweep_on_a_dask_local_cluster(tmp_path):
-    distributed = pytest.importorskip("dask.distributed")
-    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+@pytest.mark.parametrize("processes", [False, True], ids=["threads", "processes"])
+def test_a_sweep_on_a_dask_local_cluster(tmp_path, processes):
+    from dask import distributed  # in the test extra: this runs on every commit, never skipped
+
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=processes,
+                                  dashboard_address=None) as cluster:
         folder, a = co.cost("hydrostatic", 60, **TINY, scheduler=cluster.scheduler_address, out=tmp_path,
                             log=lambda *a: None)
     results = study.read_results(folder)

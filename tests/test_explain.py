@@ -142,19 +142,40 @@ def test_shrink_picks_a_dx_for_about_n_fluid_particles():
 
 
 @pytest.mark.parametrize("argv, error, fragment", [
-    (("scenes/no_such_scene.toml",), SceneError, "cannot read scene file"),
+    (("scenes/no_such_scene.toml",), SceneError, "cannot read the scene file"),
     (("scenes/hydrostatic_2d.toml", "--particle", "100000"), ValueError, "no such particle"),
-    (("scenes/hydrostatic_2d.toml", "--particle", "-1"), ValueError, "no such particle"),
     (("scenes/hydrostatic_2d.toml", "--particles", "50", "--particle", "60"), ValueError, "wall particle"),
-    (("scenes/hydrostatic_2d.toml", "--particles", "0"), ValueError, "--particles"),
-    (("scenes/hydrostatic_2d.toml", "--step", "-1"), ValueError, "--step"),
     (("scenes/hydrostatic_2d.toml", "--set", "discretisation.dxx=0.1"), SceneError, "did you mean"),
+    (("scenes/hydrostatic_2d.toml", "--set", "discretisation.dx=1e-6"), SceneError, "explain runs the reference"),
 ])
 def test_bad_input_is_one_clear_error(argv, error, fragment, monkeypatch):
     monkeypatch.chdir(ROOT)
     with pytest.raises(error, match=fragment) as info:
         run_cli(*argv)
-    assert "\n" not in str(info.value)
+    assert "\n" not in str(info.value) and "--engine" not in str(info.value)
+
+
+@pytest.mark.parametrize("argv, fragment", [
+    (("--particle", "-1"), "argument --particle: must be >= 0"),
+    (("--particles", "0"), "argument --particles: must be from 1"),
+    (("--step", "-1"), "argument --step: must be from 0"),
+    (("--step", "two"), "expected a whole number"),
+])
+def test_bad_options_are_refused_by_the_parser(argv, fragment, monkeypatch, capsys):
+    from sph import cli
+    monkeypatch.chdir(ROOT)
+    with pytest.raises(SystemExit) as info:
+        cli.main(["explain", "scenes/hydrostatic_2d.toml", *argv])
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert info.value.code == 2 and len(lines) == 1 and fragment in lines[0], lines
+
+
+@pytest.mark.parametrize("kwargs, fragment", [({"particles": 0}, "--particles"), ({"step": -1}, "--step"),
+                                              ({"particle": -1}, "no such particle")])
+def test_the_api_refuses_what_the_parser_would(kwargs, fragment, monkeypatch):
+    monkeypatch.chdir(ROOT)
+    with pytest.raises(ValueError, match=fragment):
+        explain("scenes/hydrostatic_2d.toml", **kwargs)
 
 
 def test_the_sph_command_maps_bad_input_to_status_2(capsys, monkeypatch):

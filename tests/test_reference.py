@@ -751,4 +751,5 @@ def test_reference_refuses_too_many_particles():
     with pytest.raises(TooManyParticles) as info:
         eng.check_size(25_000)
     message = str(info.value)
-    assert "fast" in message and "GiB" in message and "25,000" in message
+    # the way out is the caller's to give (sph run: --engine fast; explain has no such option)
+    assert "GiB" in message and "25,000" in message and "--engine" not in message

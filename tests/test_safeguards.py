@@ -193,11 +193,19 @@ def test_a_full_disk_during_the_run_stops_it_with_the_checkpoint_intact(tmp_path
 
 
 def test_an_unwritable_out_folder_is_a_clear_error(tmp_path: Path, capsys) -> None:
+    """A folder the system will not create (sysfs refuses even root) is the environment's doing:
+    status 1 and one line; --out naming a file is the user's (status 2, tests/test_cli.py)."""
+    target = Path("/sys/sph-cannot-be-made")
+    try:
+        target.mkdir()
+        target.rmdir()
+        pytest.skip("this system lets /sys/... be created")
+    except OSError:
+        pass
     path = write_scene(tmp_path, BREAK)
-    blocker = tmp_path / "file"
-    blocker.write_text("not a folder")
-    assert main(["run", str(path), "--out", str(blocker / "sub"), "--quiet"]) == 1
-    assert "cannot write the run folder" in capsys.readouterr().err
+    assert main(["run", str(path), "--out", str(target), "--quiet"]) == 1
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and "cannot write the run folder" in lines[0], lines
 
 
 def test_ctrl_c_on_the_command_line_checkpoints_and_resumes(tmp_path: Path) -> None:
@@ -302,3 +310,38 @@ def test_the_default_output_interval_is_fixed_in_the_scene_as_used(tmp_path: Pat
     extended = resume(first.folder, t_end=0.2)
     t = [r["t"] for r in extended.records]
     assert len(t) == 41 and np.allclose(np.diff(t), 0.005, atol=1.1e-3)  # outputs on the first step past each
+
+
+def test_a_second_ctrl_c_before_any_checkpoint_leaves_no_folder(tmp_path: Path, monkeypatch) -> None:
+    original = sph.driver.run.Run.take_step
+
+    def take_step(self, dt, t_end):
+        if self.state.step == 5:
+            raise KeyboardInterrupt
+        original(self, dt, t_end)
+
+    monkeypatch.setattr(sph.driver.run.Run, "take_step", take_step)
+    with pytest.raises(RunInterrupted, match="no checkpoint had been written yet, so the run folder .* was removed"):
+        simulate(scene(**{"output.checkpoint_every": 20}), engine="fast", out=tmp_path)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_signal_before_the_first_step_leaves_a_resumable_folder_that_says_so(tmp_path: Path, monkeypatch) -> None:
+    """A Ctrl-C while the run starts (the first output, a Numba compilation) stops before step 1:
+    the folder has a checkpoint at step 0 and a report saying it was interrupted."""
+    original = sph.driver.run.Run.record
+
+    def record(self):
+        original(self)
+        if self.state.step == 0:
+            os.kill(os.getpid(), signal.SIGTERM)
+
+    monkeypatch.setattr(sph.driver.run.Run, "record", record)
+    with pytest.raises(RunInterrupted, match="before the first step") as info:
+        simulate(scene(), engine="fast", out=tmp_path)
+    (folder,) = tmp_path.iterdir()
+    assert str(folder) in str(info.value)
+    assert load_checkpoint(folder).state.step == 0
+    assert json.loads((folder / "metrics.json").read_text())["summary"]["status"] == "interrupted"
+    monkeypatch.undo()
+    assert resume(folder).status == "complete"

@@ -503,7 +503,7 @@ def test_particles_file_with_a_bad_mass_is_refused(tmp_path: Path, bad: float) -
 
 
 @pytest.mark.parametrize("arrays, fragment", [
-    ({"x": np.zeros((3, 3))}, "shape"), ({"v": np.full((3, 2), np.nan)}, "v must be finite"),
+    ({"x": np.zeros((3, 3))}, "shape"), ({"v": np.full((3, 2), np.nan)}, "v[0, 0] = nan"),
     ({"x": np.array([[0.2, 0.2], [0.3, 0.2], [2.0, 0.3]])}, "outside the domain"),
 ])
 def test_particles_file_with_bad_arrays_is_refused(tmp_path: Path, arrays: dict, fragment: str) -> None:
@@ -543,3 +543,55 @@ def test_artificial_viscosity_needs_a_sound_speed() -> None:
                     "effects.pressure")
     error = error_of(table, {"time.dt": "1e-4"})
     assert error.path == "effects.viscosity.model" and "pressure" in str(error)
+
+
+# ---- wall shells laid directly, particles counted without building them (the preflight) ----------
+
+def brute_force_shell(scene: Scene) -> np.ndarray:
+    """The container's shell as the full lattice of the grown box minus the container's inside."""
+    from sph.core.state import _container_shell, _product
+
+    axes, inside = _container_shell(scene)
+    mesh = np.meshgrid(*[np.arange(len(q)) for q in axes], indexing="ij")
+    within = np.all([m[k.ravel()] for m, k in zip(inside, mesh)], axis=0)
+    return _product(axes)[~within]
+
+
+@settings(max_examples=40, deadline=None)
+@given(dim=st.integers(1, 3), open_faces=st.sets(st.sampled_from(["-x", "+x", "-y", "+y", "-z", "+z"])),
+       periodic_x=st.booleans(), layers=st.integers(1, 3), cells=st.integers(2, 6))
+def test_container_walls_are_the_lattice_shell_in_lattice_order(dim, open_faces, periodic_x, layers, cells):
+    from sph.core.state import container_walls, count_particles
+
+    axes = "xyz"[:dim]
+    dx = 0.1
+    size = [cells * dx] * dim
+    table = {"scene": {"name": "shell", "dimension": dim, "t_end": 0.01}, "discretisation": {"dx": dx},
+             "domain": {"lower": [-1.0] * dim, "upper": [s + 1.0 for s in size],
+                        **({"periodic": ["x"]} if periodic_x else {})},
+             "fluid": {"rho0": 1000.0, "block": [{"lower": [0.0] * dim, "upper": size}]},
+             "walls": {"layers": layers, "container": {"lower": [0.0] * dim, "upper": size,
+                                                       "open": sorted(f for f in open_faces if f[1] in axes)}},
+             "effects": {"pressure": {"c0": 10.0}}}
+    if periodic_x:
+        table["domain"]["lower"][0], table["domain"]["upper"][0] = 0.0, 3.0  # a whole number of dx, > 2 supports
+        table["fluid"]["block"][0]["upper"][0] = 3.0
+        table["walls"]["container"]["upper"][0] = 3.0
+    try:
+        scene = parse_scene(copy.deepcopy(table))
+    except SceneError:
+        assume(False)
+    walls = container_walls(scene)
+    assert np.array_equal(walls, brute_force_shell(scene))
+    fluid, n_walls = count_particles(scene)
+    assert n_walls == len(walls)
+
+
+@pytest.mark.parametrize("path", sorted((Path(__file__).resolve().parent.parent / "scenes").glob("*.toml")),
+                         ids=lambda p: p.stem)
+def test_counted_particles_are_the_built_ones(path):
+    from sph.core.state import count_particles
+
+    scene = load_scene(path)
+    state = make_state(scene)
+    assert count_particles(scene) == (state.n_fluid, state.n - state.n_fluid)

@@ -19,17 +19,19 @@ import subprocess
 import sys
 import tempfile
 import time
-import tomllib
 from pathlib import Path
 
 import numpy as np
 from scipy.optimize import brentq
 
 import sph
+from sph.core.files import read_toml
+from sph.core.schema import SceneError
 from sph.driver.engines import make_engine
 from sph.driver.environment import environment
-from sph.driver.output import atomic_path, new_run_folder, write_json, write_text
+from sph.driver.output import atomic_path, check_out, new_run_folder, write_json, write_text
 from sph.driver.plotting import pyplot
+from sph.driver.preflight import preflight
 from sph.driver.run import time_step
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -46,7 +48,7 @@ def dam_break_table(dim: int, variant: str = "default") -> dict:
 
     Variants for the effects check: without the viscosity effect, or with it and alpha = 0 (both
     timed from random fluid velocities of 1 m/s rms, a flowing state)."""
-    table = tomllib.loads(SCENE.read_text())
+    table = read_toml(SCENE, "scene file")
     if variant == "no_viscosity":
         del table["effects"]["viscosity"]
     elif variant == "zero_viscosity":
@@ -67,9 +69,12 @@ def particles_at(dx: float, dim: int, layers: int = 3) -> int:
     return fluid + int(np.prod([n + 2 * layers for n in tank]) - np.prod(tank))
 
 
+DX_RANGE = (1e-6, 0.5)  # the spacings dx_for searches [m]
+
+
 def dx_for(n: float, dim: int) -> float:
     """The dx whose dam break has about n particles."""
-    return brentq(lambda dx: math.log(particles_at(dx, dim)) - math.log(n), 1e-4, 0.5, xtol=1e-9)
+    return brentq(lambda dx: math.log(particles_at(dx, dim)) - math.log(n), *DX_RANGE, xtol=1e-12)
 
 
 # ---- worker: one size in its own process --------------------------------------------------------
@@ -139,6 +144,17 @@ def bench(dim: int = 2, sizes: tuple[float, ...] | None = None, threads: int | N
           log=print) -> dict:
     """Run the benchmark; print a table and (with ``out``) write a run folder. Returns the figures."""
     sizes = tuple(sizes or SIZES[dim])
+    if out is not None:
+        check_out(out)
+    smallest, largest = particles_at(DX_RANGE[1], dim), particles_at(DX_RANGE[0], dim)
+    for n in sizes:  # every size fits, before the first worker starts
+        if not smallest <= n <= largest:
+            raise SceneError("--sizes", f"{n:g}: the {dim}-D dam break takes {smallest} to {largest:.2g} particles")
+        scene = sph.parse_scene(dam_break_table(dim), {"discretisation.dx": repr(dx_for(n, dim))})
+        try:
+            preflight(scene, make_engine("fast", scene), way_out="choose smaller --sizes", steps=False)
+        except SceneError as e:
+            raise SceneError("--sizes", f"N = {n:g}: {e}") from None
     env = dict(os.environ)
     if threads:
         env["NUMBA_NUM_THREADS"] = str(threads)

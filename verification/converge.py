@@ -22,6 +22,7 @@ from typing import Callable
 import numpy as np
 
 from sph.core.registry import KERNELS
+from sph.driver import options
 from sph.driver.engines import ENGINES
 from sph.driver.environment import environment
 from sph.driver.output import atomic_path, write_json, write_text
@@ -337,15 +338,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                                    "dx with observed (least-squares and pairwise) and expected orders, and a "
                                    "fixed-dx sweep over h/dx per kernel. Cases: " + ", ".join(study.CASES))
     p.add_argument("case", nargs="?", help="one of: " + ", ".join(study.CASES))
-    p.add_argument("--resolutions", type=float, nargs="+", metavar="DX",
+    p.add_argument("--resolutions", type=options.positive, nargs="+", metavar="DX",
                    help="dx values (dt in seconds for integrators); default four, halving")
     p.add_argument("--engine", choices=ENGINES, default="fast", help="engine of the simulated cases (default fast)")
     p.add_argument("--kernels", nargs="+", choices=KERNELS, help="kernels (default: all for kernel_interpolation "
                    "and the h/dx sweep, the scene's for the resolution sweep)")
-    p.add_argument("--h-over-dx", type=float, nargs="+", metavar="H", help="h/dx values of the fixed-dx sweep")
+    p.add_argument("--h-over-dx", type=options.positive, nargs="+", metavar="H", help="h/dx values of the fixed-dx sweep")
     p.add_argument("--no-h-sweep", action="store_true", help="skip the fixed-dx sweep over h/dx")
     p.add_argument("--dims", type=int, nargs="+", choices=(1, 2, 3), help="kernel_interpolation: dimensions")
-    p.add_argument("--workers", type=int, default=None, help="local processes (default: all cores)")
+    p.add_argument("--workers", type=options.workers, default=None, help="local processes (default: all cores)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="run the points on this Dask scheduler "
                    '(needs pip install -e ".[cluster]")')
     p.add_argument("--resume", metavar="RUN_DIR", help="finish the study in this run folder")

@@ -30,6 +30,7 @@ from sph.core.registry import KERNELS
 from sph.core.scene import parse_overrides
 from sph.core.state import make_state
 from sph.core.timestep import initial_bound
+from sph.driver import options
 from sph.driver.environment import environment
 from sph.driver.output import atomic_path, write_json, write_text
 from sph.driver.plotting import pyplot
@@ -510,18 +511,18 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                                    "the cheapest configuration per error level, what halving the error costs. "
                                    "Cases: " + ", ".join(simulated))
     p.add_argument("case", nargs="?", help="one of: " + ", ".join(simulated))
-    p.add_argument("--budget", type=float, default=None, metavar="SECONDS",
+    p.add_argument("--budget", type=options.positive, default=None, metavar="SECONDS",
                    help=f"wall-time limit per point (default {DEFAULT_BUDGET:g} s); longer points are skipped")
-    p.add_argument("--resolutions", type=float, nargs="+", metavar="DX", help="dx values")
+    p.add_argument("--resolutions", type=options.positive, nargs="+", metavar="DX", help="dx values")
     p.add_argument("--kernels", nargs="+", choices=KERNELS)
-    p.add_argument("--h-over-dx", type=float, nargs="+", metavar="H")
+    p.add_argument("--h-over-dx", type=options.positive, nargs="+", metavar="H")
     p.add_argument("--integrators", nargs="+", choices=ALL_INTEGRATORS)
-    p.add_argument("--cfl", type=float, nargs="+", metavar="C", help="dt safety factors (time.cfl, in (0, 1])")
-    p.add_argument("--q-max", type=float, nargs="+", metavar="Q", help="the Gaussian's truncation radii")
+    p.add_argument("--cfl", type=options.real(0.0, 1.0), nargs="+", metavar="C", help="dt safety factors (time.cfl, in (0, 1])")
+    p.add_argument("--q-max", type=options.positive, nargs="+", metavar="Q", help="the Gaussian's truncation radii")
     p.add_argument("--no-reference", action="store_true", help="fast engine only")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="a scene override for every point, e.g. --set effects.viscosity.model=laplacian")
-    p.add_argument("--workers", type=int, default=None, help="local processes (default: all cores)")
+    p.add_argument("--workers", type=options.workers, default=None, help="local processes (default: all cores)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="run the points on this Dask scheduler "
                    '(needs pip install -e ".[cluster]")')
     p.add_argument("--resume", metavar="RUN_DIR", help="finish the study in this run folder (finished points "

@@ -15,6 +15,7 @@ import numpy as np
 from sph.core.scene import Scene
 from sph.core.state import State, make_state
 from sph.driver.engines import make_engine
+from sph.driver.preflight import preflight
 from sph.driver.run import time_step
 
 RTOL_EVALUATION = 1e-10
@@ -59,8 +60,11 @@ def by_id(state: State, values: np.ndarray) -> np.ndarray:
 
 def crosscheck(scene: Scene, state: State | None = None, steps: int = 50, dt: float | None = None) -> CrossCheck:
     """Evaluate both engines on one state, then step both ``steps`` times and compare positions."""
-    state = make_state(scene) if state is None else state
     ref, fast = make_engine("reference", scene), make_engine("fast", scene)
+    if state is None:
+        preflight(scene, ref, advice="the cross-check runs the reference engine; choose a coarser "
+                  "discretisation.dx", way_out="choose a coarser discretisation.dx", steps=False)
+        state = make_state(scene)
     er, ef = ref.evaluate(state), fast.evaluate(state)
     fluid = state.fluid
     # physical scales: rho0; the EOS stiffness k; the pressure acceleration k / (rho0 h)

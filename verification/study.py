@@ -17,6 +17,7 @@ never disagree on what "error" means (the interface: verification/case.py).
 from __future__ import annotations
 
 import concurrent.futures as cf
+import hashlib
 import json
 import math
 import multiprocessing
@@ -32,9 +33,10 @@ from typing import Callable, Iterable, Iterator
 from tqdm import tqdm
 
 import sph
+from sph.core.files import InputError, read_json, read_text
 from sph.core.protocol import RunDiverged
 from sph.core.scene import Scene
-from sph.core.schema import did_you_mean
+from sph.core.schema import SceneError, did_you_mean
 from sph.core.state import make_state
 from sph.core.timestep import initial_bound
 from sph.driver.engines import make_engine
@@ -290,29 +292,41 @@ def run_points(points: list[dict], executor: cf.Executor, slots: int, on_result:
 
 # ---- the sweep's files -------------------------------------------------------------------------------
 
+def _digest(plan: dict) -> str:
+    return hashlib.sha256(json.dumps(plan, sort_keys=True, default=json_default).encode()).hexdigest()
+
+
 def write_plan(folder: Path, plan: dict) -> None:
-    """points.json: the command, case, options and the full point list of a sweep."""
-    write_json(folder / "points.json", plan)
+    """points.json: the command, case, options and the full point list of a sweep, with a SHA-256
+    of its content, so that a resumed study runs exactly the plan it started with."""
+    plain = json.loads(json.dumps(plan, default=json_default))
+    write_json(folder / "points.json", {**plain, "checksum": _digest(plain)})
 
 
 def read_plan(folder: str | Path) -> dict:
     path = Path(folder) / "points.json"
     if not path.is_file():
-        raise ValueError(f"--resume: {folder} holds no points.json (not a converge or cost run folder)")
-    return json.loads(path.read_text())
+        raise SceneError("--resume", f"{folder} holds no points.json (not a converge or cost run folder)")
+    plan = read_json(path, "study plan (points.json)")
+    if plan.pop("checksum", None) != _digest(plan):
+        raise InputError(path, "its content does not match the checksum written with it (changed after it "
+                         "was written, or written by an older version): start a new study", "checksum")
+    return plan
 
 
 def read_results(folder: Path) -> dict[str, dict]:
-    """results.jsonl by point id; a torn last line (an interrupted write elsewhere) is ignored."""
+    """results.jsonl by point id. A line that is not a whole result (a torn last line, a damaged
+    one) is left out, so that its point is run again: the file is a cache of finished points."""
     path = Path(folder) / "results.jsonl"
     out: dict[str, dict] = {}
     if path.is_file():
-        for line in path.read_text().splitlines():
+        for line in read_text(path, "study results (results.jsonl)").splitlines():
             try:
                 r = json.loads(line)
-            except json.JSONDecodeError:
+            except (ValueError, RecursionError):
                 continue
-            out[r["id"]] = r
+            if isinstance(r, dict) and isinstance(r.get("id"), str) and isinstance(r.get("status"), str):
+                out[r["id"]] = r
     return out
 
 

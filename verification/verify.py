@@ -11,11 +11,11 @@ from __future__ import annotations
 import importlib
 import json
 import time
-import tomllib
 import traceback
 from dataclasses import dataclass
 from pathlib import Path
 
+from sph.core.files import read_toml
 from sph.core.schema import did_you_mean
 from sph.driver.environment import environment
 from sph.driver.output import new_run_folder, write_json, write_text
@@ -57,7 +57,7 @@ def case_module(name: str):
 
 def load_baselines(path: Path | None = None) -> dict:
     path = path or BASELINES
-    return tomllib.loads(path.read_text()) if path.exists() else {}
+    return read_toml(path, "baselines file") if path.exists() else {}
 
 
 def regressions(case: str, checks: list[Check], baselines: dict, profile: str) -> list[str]:

@@ -39,6 +39,9 @@ class Engine(Protocol):
     def check_size(self, n: int) -> None:
         """Raise ValueError if the engine cannot take n particles."""
 
+    def memory_bytes(self, n: int) -> int:
+        """An estimate of the memory a step at n particles holds at its peak (for the preflight)."""
+
     def evaluate(self, state: State) -> Evaluation:
         """Steps 1-3 at the state, in its own particle order; the state is not changed."""
 

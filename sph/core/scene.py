@@ -17,6 +17,7 @@ from typing import Any
 
 from sph.core import registry
 from sph.core.expressions import check_expression
+from sph.core.files import read_toml
 from sph.core.schema import SceneError, as_table, build, in_range, non_negative, positive, spec
 
 MASS_RULES = ("rest_density", "volume")
@@ -37,9 +38,13 @@ def _require_box(path: str, lower: tuple, upper: tuple) -> None:
             raise SceneError(f"{path}.upper", f"must exceed lower on axis {AXES[a]}: {hi} <= {lo}")
 
 
+NAME_LIMIT = 100  # characters of scene.name; a run folder's name adds about 30 and file systems allow 255
+
+
 @dataclass(frozen=True)
 class SceneInfo:
-    name: str = spec()
+    name: str = spec(check=lambda s: None if 0 < len(s) <= NAME_LIMIT else
+                     f"must be 1 to {NAME_LIMIT} characters (it names the run folder), got {len(s)}")
     dimension: int = spec(choices=(1, 2, 3))
     t_end: float = spec(check=positive, doc="simulated end time [s]")
     description: str = spec("")
@@ -270,6 +275,11 @@ class Scene:
                     raise SceneError(f"fluid.block[{k}].hydrostatic", "needs [effects.gravity] and [effects.pressure]")
                 if sum(1 for c in g.g if c != 0) != 1:
                     raise SceneError(f"fluid.block[{k}].hydrostatic", "needs gravity along one axis")
+            for j, other in enumerate(self.fluid.block[:k]):
+                if all(min(b.upper[a], other.upper[a]) - max(b.lower[a], other.lower[a]) > 1e-9 * self.discretisation.dx
+                       for a in range(d)):
+                    raise SceneError(f"fluid.block[{k}]", f"overlaps fluid.block[{j}]: their lattices would put "
+                                     f"particles on top of each other (blocks may touch, not overlap)")
         if self.walls is not None:
             if self.walls.container is not None:
                 _require_dim("walls.container", "lower", self.walls.container.lower, d)
@@ -385,17 +395,7 @@ def parse_scene(table: dict, overrides: dict[str, str] | None = None, source: st
 
 def load_scene(path: str | Path, overrides: dict[str, str] | None = None) -> Scene:
     """Read and validate a scene file. Raises SceneError (with the TOML path) on any problem."""
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as e:
-        raise SceneError("", f"cannot read scene file {path}: {e.strerror}") from None
-    except UnicodeDecodeError:
-        raise SceneError("", f"{path}: not a text (UTF-8) file") from None
-    try:
-        table = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise SceneError("", f"{path}: not valid TOML: {e}") from None
+    table = read_toml(path, "scene file")
     return parse_scene(table, overrides, source=str(path))
 
 

@@ -15,6 +15,7 @@ from scipy.spatial import cKDTree
 
 from sph.core import expressions
 from sph.core.registry import KERNELS
+from sph.core.files import Array, InputError, read_npz
 from sph.core.scene import AXES, Block, Scene, SceneError
 
 
@@ -66,14 +67,42 @@ class State:
                        a=None if self.a is None else self.a.copy())
 
 
-def lattice(lower: tuple[float, ...], upper: tuple[float, ...], dx: float) -> np.ndarray:
-    """Cell-centred lattice points lower + (i + 1/2) dx filling the box [lower, upper]."""
-    axes = []
-    for lo, hi in zip(lower, upper):
-        count = max(1, int(round((hi - lo) / dx)))
-        axes.append(lo + (np.arange(count) + 0.5) * dx)
+def lattice_axes(lower: tuple[float, ...], upper: tuple[float, ...], dx: float) -> list[np.ndarray]:
+    """The coordinates lower + (i + 1/2) dx of a cell-centred lattice filling [lower, upper], per axis."""
+    return [lo + (np.arange(max(1, int(round((hi - lo) / dx)))) + 0.5) * dx for lo, hi in zip(lower, upper)]
+
+
+def lattice_count(lower: tuple[float, ...], upper: tuple[float, ...], dx: float) -> int:
+    """How many points ``lattice`` lays, without laying them."""
+    return math.prod(max(1, int(round((hi - lo) / dx))) for lo, hi in zip(lower, upper))
+
+
+def ball_count(dim: int, radius: float, dx: float) -> float:
+    """Lattice points of spacing dx within a ball of the radius: the neighbours of a particle."""
+    volume = {1: 2 * radius, 2: math.pi * radius**2, 3: 4 / 3 * math.pi * radius**3}[dim]
+    return volume / dx**dim
+
+
+WORKING_BYTES = 64 * 2**20  # beyond the arrays: compiled code loaded, NumPy temporaries (measured 30-60 MiB)
+
+
+def state_bytes(n: int, dim: int) -> int:
+    """Memory of the State and of what every engine keeps beside it per particle: rho, p, the
+    watchdog's copy of the last good state, the integrator's intermediate x, v, a, the copies a
+    particle sort makes (measured: 2-D dam break, 2 M particles, fast engine, 511 bytes a particle
+    in all, neighbour list included), and the fixed working memory of a step."""
+    return n * 8 * (12 * dim + 20) + WORKING_BYTES
+
+
+def _product(axes: list[np.ndarray]) -> np.ndarray:
+    """All points of the axes' product, in C order (the last axis fastest)."""
     mesh = np.meshgrid(*axes, indexing="ij")
     return np.stack([c.ravel() for c in mesh], axis=1)
+
+
+def lattice(lower: tuple[float, ...], upper: tuple[float, ...], dx: float) -> np.ndarray:
+    """Cell-centred lattice points lower + (i + 1/2) dx filling the box [lower, upper]."""
+    return _product(lattice_axes(lower, upper, dx))
 
 
 def rest_mass(scene: Scene) -> float:
@@ -106,8 +135,9 @@ def wall_layers(scene: Scene) -> int:
     return int(math.ceil(scene.discretisation.support / scene.discretisation.dx - 1e-9))
 
 
-def container_walls(scene: Scene) -> np.ndarray:
-    """Wall particles in `layers` lattice layers outside each closed, non-periodic container face."""
+def _container_shell(scene: Scene) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """The lattice axes of the container grown by the wall layers on each closed face, and per axis
+    which coordinates lie inside the container (all of them on a periodic axis: it has no faces)."""
     c = scene.walls.container
     dx = scene.discretisation.dx
     thick = wall_layers(scene) * dx
@@ -120,11 +150,46 @@ def container_walls(scene: Scene) -> np.ndarray:
             lower[a] -= thick
         if f"+{AXES[a]}" not in c.open:
             upper[a] += thick
-    points = lattice(tuple(lower), tuple(upper), dx)
-    within = (points > np.array(c.lower)) & (points < np.array(c.upper))
-    within[:, list(scene.periodic)] = True  # a periodic axis has no faces
-    inside = np.all(within, axis=1)
-    return points[~inside]
+    axes = lattice_axes(tuple(lower), tuple(upper), dx)
+    inside = [np.ones(len(q), bool) if scene.periodic[a] else (q > c.lower[a]) & (q < c.upper[a])
+              for a, q in enumerate(axes)]
+    return axes, inside
+
+
+def container_walls(scene: Scene) -> np.ndarray:
+    """Wall particles in `layers` lattice layers outside each closed, non-periodic container face.
+
+    The points of the grown box's lattice that are not inside the container, in the lattice's C
+    order, laid directly: a point is in the shell if its first coordinate is outside (then the
+    whole cross-section) or if the rest of it is in the cross-section's shell, so no full lattice
+    of the box is ever built (a 1 m box at dx = 2e-4 is 1e8 points, its shell 1e5)."""
+    axes, inside = _container_shell(scene)
+    return _shell(axes, inside)
+
+
+def _shell(axes: list[np.ndarray], inside: list[np.ndarray]) -> np.ndarray:
+    if len(axes) == 1:
+        return axes[0][~inside[0], None]
+    whole, rest = _product(axes[1:]), _shell(axes[1:], inside[1:])
+    rows = [np.column_stack([np.full(len(part), q), part])
+            for q, within in zip(axes[0], inside[0]) for part in ((rest if within else whole),)]
+    return np.concatenate(rows) if rows else np.zeros((0, len(axes)))
+
+
+def count_particles(scene: Scene) -> tuple[int, int]:
+    """(fluid, wall) particle counts of a scene, counted from its geometry, not built (preflight)."""
+    dx = scene.discretisation.dx
+    if scene.fluid.particles is not None:
+        fluid = len(read_particles(scene)[2])
+    else:
+        fluid = sum(lattice_count(b.lower, b.upper, dx) for b in scene.fluid.block)
+    walls = 0
+    if scene.walls is not None:
+        walls = sum(lattice_count(b.lower, b.upper, dx) for b in scene.walls.block)
+        if scene.walls.container is not None:
+            axes, inside = _container_shell(scene)
+            walls += math.prod(len(q) for q in axes) - math.prod(int(np.count_nonzero(m)) for m in inside)
+    return fluid, walls
 
 
 def hydrostatic_compression(scene: Scene, block: Block, x: np.ndarray) -> np.ndarray:
@@ -151,38 +216,33 @@ def hydrostatic_compression(scene: Scene, block: Block, x: np.ndarray) -> np.nda
     return out
 
 
+PARTICLE_FILE = {"x": Array("real", ("N", "d")), "v": Array("real", ("N", "d")), "m": Array("real", ("N",))}
+
+
 def read_particles(scene: Scene) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """x, v, m from the scene's fluid.particles .npz (relative to the scene file), all checked."""
+    """x, v, m from the scene's fluid.particles .npz (relative to the scene file), all checked:
+    real and finite, lengths that agree, masses > 0, no two particles at one point (near ones are
+    allowed: the hard case `coincident` starts a pair 1e-8 dx apart)."""
     name = scene.fluid.particles
     path = Path(scene.source).parent / name if scene.source else Path(name)
-    where = "fluid.particles"
     try:
-        data = np.load(path, allow_pickle=False)
-    except (OSError, ValueError) as e:
-        raise SceneError(where, f"cannot read {path}: {e}") from None
-    if not isinstance(data, np.lib.npyio.NpzFile):
-        raise SceneError(where, f"{path} is not an .npz archive with arrays x, v, m")
-    with data:
-        missing = [k for k in ("x", "v", "m") if k not in data.files]
-        if missing:
-            raise SceneError(where, f"{path} has no array {', '.join(missing)} (it has {', '.join(data.files)})")
-        try:
-            x, v, m = (np.asarray(data[k], dtype=float) for k in ("x", "v", "m"))
-        except (TypeError, ValueError) as e:
-            raise SceneError(where, f"{path}: x, v, m must be numeric arrays ({e})") from None
-    if m.shape == (0,):
-        raise SceneError(where, f"{path} holds no particles")
-    if x.ndim != 2 or x.shape[1] != scene.dim or v.shape != x.shape or m.shape != (len(x),):
-        raise SceneError(where, f"{path}: need x, v of shape (N, {scene.dim}) and m of (N,); got x "
-                         f"{x.shape}, v {v.shape}, m {m.shape}")
-    for key, values in (("x", x), ("v", v)):
-        if not np.all(np.isfinite(values)):
-            raise SceneError(where, f"{path}: {key} must be finite")
-    bad = ~(np.isfinite(m) & (m > 0))
+        arrays = read_npz(path, "particle file (arrays x, v, m)", PARTICLE_FILE, sizes={"d": scene.dim}, extra="*")
+    except InputError as e:  # named by the scene key that points at the file
+        raise SceneError("fluid.particles", str(e)) from None
+    x, v, m = arrays["x"], arrays["v"], arrays["m"]
+    if len(m) == 0:
+        raise SceneError("fluid.particles", f"{path} holds no particles")
+    bad = m <= 0
     if np.any(bad):
         k = int(np.argmax(bad))
-        raise SceneError(where, f"{path}: every mass m must be finite and > 0; {int(bad.sum())} are "
-                         f"not (m[{k}] = {float(m[k])!r})")
+        raise SceneError("fluid.particles", f"{path} (m): every mass must be > 0; {int(bad.sum())} are not "
+                         f"(m[{k}] = {float(m[k])!r})")
+    pairs = cKDTree(x).query_pairs(0.0, output_type="ndarray")  # exactly one point, twice
+    if len(pairs):
+        i, j = (int(k) for k in pairs[0])
+        raise SceneError("fluid.particles", f"{path} (x): {len(np.unique(pairs))} particles share their position "
+                         f"with another, e.g. x[{i}] and x[{j}] at {x[i].tolist()}; two particles at one point "
+                         f"feel no force from each other (grad W(0) = 0) and never part")
     return x, v, m
 
 

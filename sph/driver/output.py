@@ -21,6 +21,8 @@ from typing import Iterator
 import numpy as np
 from pyevtk.hl import imageToVTK, pointsToVTK
 
+from sph.core.schema import SceneError
+
 REPO = Path(__file__).resolve().parents[2]  # the checkout: sph/driver/output.py
 _UMASK = os.umask(0o022)
 os.umask(_UMASK)
@@ -38,9 +40,20 @@ def git_revision() -> tuple[str, bool]:
         return "nogit", False
 
 
+def check_out(root: str | Path) -> Path:
+    """The nearest existing folder at or above ``root`` (--out), which must be a folder, not a file."""
+    root = Path(root)
+    probe = next((p for p in (root, *root.parents) if p.exists()), Path("."))
+    if not probe.is_dir():
+        raise SceneError("--out", f"{probe} is a file, not a folder: give a folder for the run folders "
+                         f"(it is created if it does not exist)")
+    return probe
+
+
 def new_run_folder(root: str | Path, name: str) -> Path:
     """Create reports/<UTC yyyymmdd-hhmmss>-<sha>-<name>/, never reusing an existing folder."""
     root = Path(root)
+    check_out(root)
     root.mkdir(parents=True, exist_ok=True)
     stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%d-%H%M%S")
     slug = re.sub(r"[^A-Za-z0-9_.-]+", "_", name) or "run"
@@ -57,8 +70,7 @@ def new_run_folder(root: str | Path, name: str) -> Path:
 
 def check_free_space(root: str | Path, needed: int) -> None:
     """Refuse to start a run whose outputs would not fit on the disk holding ``root``."""
-    root = Path(root)
-    probe = next((p for p in (root, *root.parents) if p.exists()), Path("."))
+    probe = check_out(root)
     free = shutil.disk_usage(probe).free
     if needed > free:
         raise OSError(errno.ENOSPC, f"the run's outputs need about {needed / 1e6:.0f} MB and {probe} has "

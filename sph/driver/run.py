@@ -7,6 +7,7 @@ diagnostics as arrays, and writes a run folder only when ``out`` is given.
 from __future__ import annotations
 
 import math
+import shutil
 import signal
 import sys
 import threading
@@ -19,14 +20,16 @@ from typing import Iterator
 import numpy as np
 from tqdm import tqdm
 
+from sph.core.files import InputError
 from sph.core.protocol import RunDiverged, RunInterrupted
 from sph.core.scene import Scene, SceneError, with_changes
 from sph.core.state import State, make_state
 from sph.core.timestep import check_fixed_dt, stable_dt
-from sph.driver.checkpoint import load_checkpoint, save_checkpoint, write_scene
+from sph.driver.checkpoint import CHECKPOINT, load_checkpoint, save_checkpoint, start_run, write_scene
 from sph.driver.diagnostics import diagnostics, hydrostatic_check
 from sph.driver.engines import make_engine
 from sph.driver.output import check_free_space, new_run_folder, write_npz, write_vti, write_vtu
+from sph.driver.preflight import grid_count, preflight
 from sph.driver.report import write_run_report
 from sph.driver.result import RunResult, Snapshot
 from sph.driver.watchdog import Failure, check_state, check_time_step, likely_cause
@@ -68,7 +71,8 @@ def grid_points(scene: Scene) -> tuple[np.ndarray, np.ndarray, float, tuple[int,
 
 
 def simulate(scene: Scene, engine: str = "reference", out: str | Path | None = None,
-             t_end: float | None = None, progress: bool = False, keep_snapshots: bool = True) -> RunResult:
+             t_end: float | None = None, progress: bool = False, keep_snapshots: bool = True,
+             allow_large: bool = False) -> RunResult:
     """Run a scene to t_end; record diagnostics (and snapshots) at every output time.
 
     Outputs are taken at the first step that reaches each output time (steps are not shortened
@@ -76,25 +80,36 @@ def simulate(scene: Scene, engine: str = "reference", out: str | Path | None = N
 
     With ``out`` a new run folder is made under it with snapshots, report.md, metrics.json,
     figures, scene.json and a checkpoint every ``output.checkpoint_every`` steps (and on Ctrl-C or
-    SIGTERM). All checks (scene, time step, engine size, free disk space) happen before anything
-    is written. Raises RunDiverged when the watchdog stops the run, RunInterrupted on a signal.
+    SIGTERM). All checks (the preflight's particle count, memory and steps, the time step, free
+    disk space) happen before anything is allocated or written; ``allow_large`` lets a run past the
+    memory and step limits. Raises RunDiverged when the watchdog stops the run, RunInterrupted on a
+    signal (a folder interrupted before its first checkpoint is removed).
     """
     if t_end is not None:  # the scene as used carries the end time (reports, output cadence)
         scene = with_changes(scene, scene=replace(scene.scene, t_end=t_end))
     if scene.output.every is None:  # the default t_end/20, fixed, so that --resume --t-end keeps it
         scene = with_changes(scene, output=replace(scene.output, every=scene.output_every))
-    state = make_state(scene)
-    check_fixed_dt(scene, state.v)
-    eng = make_engine(engine, scene)
-    eng.check_size(state.n)
-    folder = None
-    if out is not None:
-        check_free_space(out, output_bytes(scene, state.n))
-        folder = new_run_folder(out, scene.scene.name)
-        write_scene(folder, scene)
-    run = Run(scene, engine, eng, state, folder, keep_snapshots)
-    run.record()
-    return run.advance(progress)
+    with stop_on_signals() as stop:
+        eng = make_engine(engine, scene)
+        plan = preflight(scene, eng, allow_large, advice="use --engine fast" if engine == "reference" else "")
+        if out is not None:
+            check_free_space(out, output_bytes(scene, plan.n))
+        state = make_state(scene)
+        check_fixed_dt(scene, state.v)
+        if stop:
+            raise RunInterrupted(f"{scene.scene.name}: interrupted by {stop[0]} before the run started; "
+                                 f"nothing was written")
+        folder = None
+        if out is not None:
+            folder = new_run_folder(out, scene.scene.name)
+            start_run(folder, scene)
+        run = Run(scene, engine, eng, state, folder, keep_snapshots, stop)
+        try:
+            run.record()
+        except KeyboardInterrupt:  # a second Ctrl-C before the first step
+            raise RunInterrupted(f"{scene.scene.name}: stopped by a second Ctrl-C before the first step; "
+                                 f"{run.discard_if_empty()}") from None
+        return run.advance(progress)
 
 
 def resume(folder: str | Path, t_end: float | None = None, progress: bool = False,
@@ -104,25 +119,30 @@ def resume(folder: str | Path, t_end: float | None = None, progress: bool = Fals
     ``t_end`` may extend a run beyond the end time it was started with (then equal to a longer run
     to round-off, not bit for bit: the first run's last step was cut to land on its t_end). The
     result's records cover the whole run; its snapshots only those taken after the resume (all are
-    in the folder)."""
+    in the folder). The checkpoint must belong to the folder's run and be whole (checked)."""
     folder = Path(folder)
-    cp = load_checkpoint(folder)
-    scene = cp.scene
-    if t_end is not None:
-        if t_end < cp.state.t:
-            raise SceneError("--t-end", f"{t_end:g} s is before the checkpoint's time {cp.state.t:.6g} s")
-        scene = with_changes(scene, scene=replace(scene.scene, t_end=t_end))
-        write_scene(folder, scene)
-    check_free_space(folder, output_bytes(scene, cp.state.n))
-    eng = make_engine(cp.driver["engine"], scene)
-    eng.restore(cp.state, cp.engine_data)
-    run = Run(scene, cp.driver["engine"], eng, cp.state, folder, keep_snapshots)
-    run.records = cp.driver["records"]
-    run.next_output = cp.driver["next_output"]
-    run.dt_first = cp.driver["dt_first"]
-    run.wall_before = cp.driver["wall_time"]
-    run.checkpointed = cp.state.step
-    return run.advance(progress)
+    with stop_on_signals() as stop:
+        cp = load_checkpoint(folder)
+        scene = cp.scene
+        if t_end is not None:
+            if t_end < cp.state.t:
+                raise SceneError("--t-end", f"{t_end:g} s is before the checkpoint's time {cp.state.t:.6g} s")
+            scene = with_changes(scene, scene=replace(scene.scene, t_end=t_end))
+        eng = make_engine(cp.driver["engine"], scene)  # no preflight: the run was admitted when it started
+        check_free_space(folder, output_bytes(scene, cp.state.n))
+        try:
+            eng.restore(cp.state, cp.engine_data)
+        except ValueError as e:
+            raise InputError(folder / CHECKPOINT, str(e), "engine data") from None
+        if t_end is not None:
+            write_scene(folder, scene)
+        run = Run(scene, cp.driver["engine"], eng, cp.state, folder, keep_snapshots, stop)
+        run.records = cp.driver["records"]
+        run.next_output = cp.driver["next_output"]
+        run.dt_first = cp.driver["dt_first"]
+        run.wall_before = cp.driver["wall_time"]
+        run.checkpointed = cp.state.step
+        return run.advance(progress)
 
 
 def output_bytes(scene: Scene, n: int) -> int:
@@ -132,8 +152,7 @@ def output_bytes(scene: Scene, n: int) -> int:
     per_snapshot = n * (8 * (2 * d + 4) + 1)
     if "vtu" in scene.output.formats:
         per_snapshot += n * 8 * (2 * d + 8)
-    if "vti" in scene.output.formats:
-        per_snapshot += int(np.prod(grid_points(scene)[3])) * 8 * (d + 4)
+    per_snapshot += grid_count(scene) * 8 * (d + 4)
     return outputs * per_snapshot + 2 * n * 8 * (3 * d + 3) + 2_000_000
 
 
@@ -164,8 +183,9 @@ class Run:
     """The time loop and everything it carries between steps (what a checkpoint saves)."""
 
     def __init__(self, scene: Scene, engine: str, eng, state: State, folder: Path | None,
-                 keep_snapshots: bool):
+                 keep_snapshots: bool, stop: list[str]):
         self.scene, self.engine, self.eng, self.state = scene, engine, eng, state
+        self.stop = stop                      # the signals received (stop_on_signals)
         self.folder, self.keep_snapshots = folder, keep_snapshots
         self.snapshots: list[Snapshot] = []
         self.records: list[dict] = []
@@ -209,33 +229,33 @@ class Run:
         bar = tqdm(total=t_end, initial=state.t, unit="s", disable=not progress or not sys.stderr.isatty(),
                    dynamic_ncols=True, mininterval=0.5,
                    bar_format="{l_bar}{bar}| t={n:.4g}/{total:.4g} s [{elapsed}<{remaining}{postfix}]")
+        stop = self.stop
         try:
-            with stop_on_signals() as stop:
-                while state.t < t_end - eps:
-                    dt = time_step(scene, state)
-                    self.dt_first = self.dt_first or dt
-                    self.take_step(dt, t_end)
-                    bar.update(state.t - bar.n)
-                    if state.step % 20 == 0:
-                        rate = (state.step - steps_before) / (time.perf_counter() - self.start)
-                        bar.set_postfix_str(f"{rate:.0f} steps/s")
-                    if state.t >= self.next_output - eps or state.t >= t_end - eps:
-                        self.record()
-                        self.next_output += every * max(1, math.floor((state.t - self.next_output) / every
-                                                                      + 1 + 1e-9))
-                    if stop and state.t < t_end - eps:  # a signal in the last step: just finish
-                        if self.folder is not None:
-                            self.checkpoint()
-                        self.stopped(f"interrupted by {stop[0]}")
-                    if k and state.step % k == 0:
+            while state.t < t_end - eps:
+                if stop:  # a signal, also one before the first step: checkpoint and stop
+                    if self.folder is not None:
                         self.checkpoint()
+                    self.stopped(f"interrupted by {stop[0]}" + (" before the first step" if state.step == 0 else ""))
+                dt = time_step(scene, state)
+                self.dt_first = self.dt_first or dt
+                self.take_step(dt, t_end)
+                bar.update(state.t - bar.n)
+                if state.step % 20 == 0:
+                    rate = (state.step - steps_before) / (time.perf_counter() - self.start)
+                    bar.set_postfix_str(f"{rate:.0f} steps/s")
+                if state.t >= self.next_output - eps or state.t >= t_end - eps:
+                    self.record()
+                    self.next_output += every * max(1, math.floor((state.t - self.next_output) / every
+                                                                  + 1 + 1e-9))
+                if k and state.step % k == 0:
+                    self.checkpoint()
             if self.folder is not None and k:
                 self.checkpoint()  # the end state too, so that --resume --t-end can extend the run
         except OSError as e:
             raise OSError(e.errno, self.write_failure(e)) from e
         except KeyboardInterrupt:  # a second Ctrl-C: stop at once, mid-step, without writing
             raise RunInterrupted(f"{scene.scene.name}: stopped at once by a second Ctrl-C in step "
-                                 f"{state.step + 1}; {self.last_checkpoint()}") from None
+                                 f"{state.step + 1}; {self.discard_if_empty()}") from None
         finally:
             bar.close()
         return self.finish("complete")
@@ -281,6 +301,13 @@ class Run:
                  f"`sph run --resume {self.folder}`" if self.folder is not None else "")
         raise RunInterrupted(f"{self.scene.scene.name}: {why} at step {self.state.step}, "
                              f"t = {self.state.t:.6g} s{where}")
+
+    def discard_if_empty(self) -> str:
+        """Remove a run folder that holds no checkpoint (nothing to resume); say what is left."""
+        if self.folder is not None and self.checkpointed is None:
+            shutil.rmtree(self.folder, ignore_errors=True)
+            return f"no checkpoint had been written yet, so the run folder {self.folder} was removed"
+        return self.last_checkpoint()
 
     def last_checkpoint(self) -> str:
         if self.folder is None:

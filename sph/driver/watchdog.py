@@ -13,7 +13,7 @@ than writing garbage:
 - an ``auto`` time step that collapsed below DT_COLLAPSE times the first one (the force bound exploded).
 
 ``likely_cause`` compares the last good state with the failure: a fixed dt above the stability
-bound, a fluid particle inside a wall (penetration), a flow that had already left weak
+bound, a fluid particle inside a wall (penetration), particles stacked on one another, a flow that had already left weak
 compressibility (c0 too low), or none of these (a too large cfl or a broken formula).
 """
 
@@ -23,6 +23,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from sph.core.scene import Scene
 from sph.core.state import State
@@ -32,6 +33,7 @@ SPEED_LIMIT = 1.0      # in units of c0
 DENSITY_LIMIT = 2.0    # max rho / rho0 over the fluid
 DT_COLLAPSE = 1e-4     # auto dt against the first step
 MACH_WEAK = 0.1        # the design Mach number of weak compressibility
+CROWDED = 0.1          # fluid particles closer than this many dx are stacked, not flowing
 
 
 @dataclass
@@ -105,6 +107,19 @@ def _failure(state: State, bad: np.ndarray, worst: int, problem: str) -> Failure
                    position=tuple(float(c) for c in state.x[worst]), offenders=int(np.count_nonzero(bad)))
 
 
+def crowding(scene: Scene, state: State) -> str:
+    """Fluid particles within CROWDED dx of another: a layout (or particle file) that stacks them."""
+    dx = scene.discretisation.dx
+    fluid = np.flatnonzero(state.fluid)
+    pairs = cKDTree(state.x[fluid]).query_pairs(CROWDED * dx, output_type="ndarray")
+    if not len(pairs):
+        return ""
+    k = fluid[pairs[0, 0]]
+    return (f"crowded particles: {len(np.unique(pairs))} fluid particles lie within {CROWDED:g} dx of another "
+            f"(e.g. id {int(state.id[k])} at {state.x[k].tolist()}), so their density and pressure explode; "
+            f"lay the particles at least dx/2 apart")
+
+
 def likely_cause(scene: Scene, good: State, failure: Failure, dt: float) -> str:
     """The most likely reason, judged on the last good state (before the failing step)."""
     fluid = good.fluid
@@ -122,6 +137,9 @@ def likely_cause(scene: Scene, good: State, failure: Failure, dt: float) -> str:
         if gap < 0.5 * scene.discretisation.dx:
             return (f"particle penetration: fluid particle {failure.particle} was {gap / scene.discretisation.dx:.2g} "
                     f"dx from a wall particle; use more wall layers, the adami wall model or a larger c0")
+    crowded = crowding(scene, good)
+    if crowded:
+        return crowded
     if scene.c0 > 0 and v_max > 3 * MACH_WEAK * scene.c0:
         return (f"c0 too low: the flow had reached Mach {v_max / scene.c0:.2g} (max |v| = {v_max:.3g} m/s, "
                 f"c0 = {scene.c0:.3g} m/s); weak compressibility needs c0 >= 10 max|v|")

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-import tomllib
 
 import sph
+from sph.core.files import read_toml
 from sph.verification.case import SCENES, Check, Context, Outcome, markdown_table
 from sph.verification.crosscheck import RTOL_EVALUATION, RTOL_POSITIONS, crosscheck
 
@@ -36,7 +36,7 @@ def _cases():
     for path in sorted(SCENES.glob("*.toml")):
         yield path.stem, sph.load_scene(path)
     for name, (file, changes) in VARIANTS.items():
-        table = tomllib.loads((SCENES / file).read_text())
+        table = read_toml(SCENES / file, "scene file")
         for key, value in changes.items():
             *sections, leaf = key.split(".")
             node = table

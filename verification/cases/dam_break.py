@@ -22,11 +22,11 @@ n^2 = 2; Koshizuka & Oka 1996 beside it for the plot), copied from the project b
 from __future__ import annotations
 
 import math
-import tomllib
 from pathlib import Path
 
 import numpy as np
 
+from sph.core.files import read_toml
 from sph.driver.plotting import pyplot
 from sph.verification.case import SCENES, Check, Context, Outcome, markdown_table, save_figure, timed_simulation
 
@@ -47,7 +47,7 @@ BOUNDS = {"front_error": 0.10, "compression": 0.03, "outside": 0}
 
 
 def measurements() -> dict[str, dict[str, np.ndarray]]:
-    data = tomllib.loads(DATA.read_text())
+    data = read_toml(DATA, "measured data file")
     return {k: {"T": np.array(v["T"]), "Z": np.array(v["Z"])} for k, v in data.items()}
 
 
