@@ -80,6 +80,7 @@ BAD_SCENES = {
     "inf": (tiny(**{"scene.t_end": math.inf}), ["scene.t_end", "finite"]),
     "outside domain": (tiny(**{"fluid.block.0.lower": [-1.0, 0.0]}), ["fluid.block[0]", "outside the domain"]),
     "overlapping walls": (tiny(**{"fluid.block.0.upper": [1.2, 0.6]}), ["walls", "overlap"]),
+    "name too long for a folder": (tiny(**{"scene.name": "n" * 400}), ["scene.name", "1 to 100 characters"]),
     "overlapping fluid blocks": (tiny(**{"fluid.block": [{"lower": [0.0, 0.0], "upper": [0.6, 0.6]},
                                                          {"lower": [0.4, 0.0], "upper": [1.0, 0.6]}]}),
                                  ["fluid.block[1]", "overlaps fluid.block[0]"]),

@@ -56,7 +56,7 @@ def test_commands_without_an_engine_option_do_not_suggest_one(capsys, command):
 def test_an_output_grid_too_large_is_refused(tmp_path, capsys):
     code = main(["run", str(COLUMN), "--quiet", "--out", str(tmp_path / "out"), "--set", 'output.formats=["npz","vti"]',
                  "--set", "output.grid={spacing=1e-6}"])
-    one_error_line(capsys, code, "output grid", "points")
+    one_error_line(capsys, code, "output.grid.spacing", "output grid", "points")
     assert not (tmp_path / "out").exists()
 
 

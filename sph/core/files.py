@@ -115,6 +115,8 @@ def _read_member(z: zipfile.ZipFile, path: Path, name: str, layout: Array, sizes
                                  f"shape {shape} needs {nbytes} (truncated or resized)", name)
             data = member.read(nbytes)
             member.read()  # to the end, so that the CRC-32 is checked
+    except InputError:
+        raise
     except (zipfile.BadZipFile, OSError, EOFError, ValueError) as e:  # e.g. "Bad CRC-32", zlib errors
         raise InputError(path, f"damaged: {e}", name) from None
     array = np.frombuffer(data, dtype=dtype, count=count).reshape(shape, order="F" if fortran else "C")
@@ -187,7 +189,7 @@ def _convert(path: Path, name: str, raw: np.ndarray, layout: Array) -> np.ndarra
     if layout.kind == "real" and layout.finite and not np.all(np.isfinite(values)):
         bad = ~np.isfinite(values)
         first = ", ".join(str(int(i)) for i in np.unravel_index(int(np.argmax(bad)), values.shape))
-        raise InputError(path, f"{int(bad.sum())} values are not finite, e.g. {name}[{first}] = "
+        raise InputError(path, f"{int(bad.sum())} of {values.size} values are not finite, e.g. {name}[{first}] = "
                          f"{float(values.flat[int(np.argmax(bad))])!r}", name)
     return values
 

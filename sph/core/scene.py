@@ -44,7 +44,7 @@ NAME_LIMIT = 100  # characters of scene.name; a run folder's name adds about 30 
 @dataclass(frozen=True)
 class SceneInfo:
     name: str = spec(check=lambda s: None if 0 < len(s) <= NAME_LIMIT else
-                     f"must be 1 to {NAME_LIMIT} characters (it names the run folder), got {len(s)}")
+                     f"must be 1 to {NAME_LIMIT} characters long (it names the run folder)")
     dimension: int = spec(choices=(1, 2, 3))
     t_end: float = spec(check=positive, doc="simulated end time [s]")
     description: str = spec("")

@@ -110,7 +110,8 @@ def preflight(scene: Scene, engine: Engine, allow_large: bool = False, advice: s
         return plan
     free = available_memory()
     if memory > MEMORY_SHARE * free:
-        raise SceneError("discretisation.dx", f"{n:,} particles ({fluid:,} fluid, {walls:,} wall) need about "
+        key = "output.grid.spacing" if 2 * grid * 8 * (2 * d + 6) > memory else "discretisation.dx"
+        raise SceneError(key, f"{n:,} particles ({fluid:,} fluid, {walls:,} wall) need about "
                          f"{_size(memory)} on the {engine.name} engine"
                          + (f" with an output grid of {grid:,} points" if grid else "")
                          + f", and {_size(free)} is available: {way_out}")

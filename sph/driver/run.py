@@ -102,7 +102,11 @@ def simulate(scene: Scene, engine: str = "reference", out: str | Path | None = N
         folder = None
         if out is not None:
             folder = new_run_folder(out, scene.scene.name)
-            start_run(folder, scene)
+            try:
+                start_run(folder, scene)
+            except BaseException:  # a second Ctrl-C, a full disk: no folder without its scene and id
+                shutil.rmtree(folder, ignore_errors=True)
+                raise
         run = Run(scene, engine, eng, state, folder, keep_snapshots, stop)
         try:
             run.record()
