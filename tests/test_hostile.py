@@ -363,3 +363,24 @@ def test_ctrl_c_at_any_moment_ends_cleanly(delay):
 def test_ctrl_c_at_any_moment_ends_cleanly_long(delay):
     with tempfile.TemporaryDirectory() as tmp:
         interrupt_run(Path(tmp), delay)
+
+
+# ---- the committed baselines ---------------------------------------------------------------------
+
+@pytest.mark.parametrize("bad, item", [
+    ('[quick.momentum."made_up"]\nvalue = "small"\n', "quick.momentum.made_up"),
+    ('[quick.momentum."made_up"]\nrtol = 0.1\n', "quick.momentum.made_up"),
+    ('[quick.momentum."made_up"]\nvalue = nan\n', "quick.momentum.made_up"),
+    ('[quick.momentum."made_up"]\nvalue = 1.0\nrtol = -1.0\n', "quick.momentum.made_up"),
+    ('[nightly.momentum."made_up"]\nvalue = 1.0\n', "nightly.momentum.made_up"),
+    ('[quick]\nnot_a_case = 3\n', "quick.not_a_case"),
+    ('[quick.momentum\n', ""),
+])
+def test_a_damaged_baselines_file_is_refused_naming_the_entry(tmp_path, bad, item):
+    from sph.verification.verify import BASELINES, load_baselines
+
+    path = tmp_path / "baselines.toml"
+    path.write_text(bad + "\n" + BASELINES.read_text())
+    with pytest.raises(InputError) as info:
+        load_baselines(path)
+    assert str(path) in str(info.value) and item in str(info.value)

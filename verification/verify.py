@@ -10,12 +10,13 @@ from __future__ import annotations
 
 import importlib
 import json
+import math
 import time
 import traceback
 from dataclasses import dataclass
 from pathlib import Path
 
-from sph.core.files import read_toml
+from sph.core.files import InputError, read_toml
 from sph.core.schema import did_you_mean
 from sph.driver.environment import environment
 from sph.driver.output import new_run_folder, write_json, write_text
@@ -56,8 +57,20 @@ def case_module(name: str):
 
 
 def load_baselines(path: Path | None = None) -> dict:
+    """The committed figures, each entry checked: profile.case.metric = {value, rtol, atol}, finite."""
     path = path or BASELINES
-    return read_toml(path, "baselines file") if path.exists() else {}
+    data = read_toml(path, "baselines file") if path.exists() else {}
+    for profile, cases in data.items():
+        for case, metrics in (cases.items() if isinstance(cases, dict) else [("", None)]):
+            for metric, entry in (metrics.items() if isinstance(metrics, dict) else [("", None)]):
+                numbers = entry.values() if isinstance(entry, dict) else ()
+                if (profile not in PROFILES or not isinstance(entry, dict) or "value" not in entry
+                        or set(entry) - {"value", "rtol", "atol"}
+                        or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in numbers)
+                        or min(entry.get("rtol", 0), entry.get("atol", 0)) < 0):
+                    raise InputError(path, "expected a table of finite value, rtol >= 0 and atol >= 0 for "
+                                     "each [profile.case.metric]", f"{profile}.{case}.{metric}")
+    return data
 
 
 def regressions(case: str, checks: list[Check], baselines: dict, profile: str) -> list[str]:

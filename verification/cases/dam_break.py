@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sph.core.files import read_toml
+from sph.core.files import InputError, read_toml
 from sph.driver.plotting import pyplot
 from sph.verification.case import SCENES, Check, Context, Outcome, markdown_table, save_figure, timed_simulation
 
@@ -48,7 +48,16 @@ BOUNDS = {"front_error": 0.10, "compression": 0.03, "outside": 0}
 
 def measurements() -> dict[str, dict[str, np.ndarray]]:
     data = read_toml(DATA, "measured data file")
-    return {k: {"T": np.array(v["T"]), "Z": np.array(v["Z"])} for k, v in data.items()}
+    out = {}
+    for name, table in data.items():
+        try:
+            t, z = (np.array(table[k], dtype=float) for k in ("T", "Z"))
+        except (KeyError, TypeError, ValueError):
+            raise InputError(DATA, "each series needs T and Z as lists of numbers", name) from None
+        if t.ndim != 1 or t.shape != z.shape or not (np.all(np.isfinite(t)) and np.all(np.isfinite(z))):
+            raise InputError(DATA, f"T and Z must be finite and of one length, got {t.shape} and {z.shape}", name)
+        out[name] = {"T": t, "Z": z}
+    return out
 
 
 def front(snapshots, dx: float) -> tuple[np.ndarray, np.ndarray]:
