@@ -73,9 +73,9 @@ def structural(draw, good: bytes, keys: tuple[str, ...], reseal=None):
             new = draw(st.integers(0, 2 * len(a)).filter(lambda k: k != len(a)))
             arrays[key] = np.resize(a, (new,) + a.shape[1:])
     elif kind == "retype":
-        dtype = draw(st.sampled_from(BAD_DTYPES))
-        arrays[key] = (np.array(arrays[key].tolist(), dtype=object) if dtype == "object"
-                       else arrays[key].astype(dtype))
+        a = arrays[key]  # same shape, another kind of dtype (a text cannot become complex: zeros)
+        dtype = draw(st.sampled_from([d for d in BAD_DTYPES if np.dtype(d).kind != a.dtype.kind]))
+        arrays[key] = np.array(a.tolist(), dtype=object) if dtype == "object" else np.zeros(a.shape, dtype)
     else:
         del arrays[draw(st.sampled_from([k for k in keys if k not in OPTIONAL]))]
     if reseal is not None:
