@@ -142,9 +142,10 @@ def compile_forces(flags: Flags) -> Callable:
                 elif VISCOSITY == ARTIFICIAL:
                     coef = viscosity_artificial(coef, m[j], alpha, c0, h, eta2, rho_i, rho_j, r2, dW_r, v_ij,
                                                 (d0, d1, d2))
-                a0 += along_v[0]
-                a1 += along_v[1]
-                a2 += along_v[2]
+                if VISCOSITY == LAPLACIAN or VISCOSITY == MORRIS:  # compile-time: no adds of zeros otherwise
+                    a0 += along_v[0]
+                    a1 += along_v[1]
+                    a2 += along_v[2]
                 a0 += coef * d0
                 a1 += coef * d1
                 a2 += coef * d2
