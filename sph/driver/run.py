@@ -224,7 +224,7 @@ class Run:
 
     def advance(self, progress: bool) -> RunResult:
         """Step to t_end under the watchdog; checkpoint; stop cleanly on a signal or a write error."""
-        scene, state, eng = self.scene, self.state, self.eng
+        scene, state = self.scene, self.state
         t_end, every = scene.scene.t_end, scene.output_every
         eps = 1e-9 * t_end
         k = scene.output.checkpoint_every if self.folder is not None else 0
