@@ -383,3 +383,14 @@ def test_a_damaged_baselines_file_is_refused_naming_the_entry(tmp_path, bad, ite
     with pytest.raises(InputError) as info:
         load_baselines(path)
     assert str(path) in str(info.value) and item in str(info.value)
+
+
+@pytest.mark.parametrize("offset, flip", [(10, 99), (8, 1), (10, 12), (10, 14)],
+                         ids=["unknown compression", "encrypted flag", "bzip2", "lzma"])
+def test_flipped_zip_directory_fields_are_refused(particle_scene, offset, flip):
+    """Found by the long profile: a flipped compression method or "encrypted" flag in the zip's
+    central directory made zipfile raise NotImplementedError or RuntimeError, which escaped."""
+    scene, path = particle_scene
+    data = bytearray(GOOD_PARTICLES)
+    data[data.index(b"PK\x01\x02") + offset] ^= flip
+    check_particles(scene, path, bytes(data), must_refuse=True)

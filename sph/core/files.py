@@ -117,8 +117,10 @@ def _read_member(z: zipfile.ZipFile, path: Path, name: str, layout: Array, sizes
             member.read()  # to the end, so that the CRC-32 is checked
     except InputError:
         raise
-    except (zipfile.BadZipFile, OSError, EOFError, ValueError) as e:  # e.g. "Bad CRC-32", zlib errors
-        raise InputError(path, f"damaged: {e}", name) from None
+    except Exception as e:  # noqa: BLE001 - the zip layer of a damaged file raises many kinds: BadZipFile
+        # ("Bad CRC-32"), zlib and lzma errors, NotImplementedError (a flipped compression method),
+        # RuntimeError (a flipped "encrypted" flag); each is the file's fault, never the program's
+        raise InputError(path, f"damaged: {type(e).__name__}: {e}", name) from None
     array = np.frombuffer(data, dtype=dtype, count=count).reshape(shape, order="F" if fortran else "C")
     return array
 
@@ -151,7 +153,7 @@ def read_npz(path: str | Path, what: str, layout: dict[str, Array], sizes: dict[
         raise InputError(path, f"no such file (expected a {what})") from None
     except IsADirectoryError:
         raise InputError(path, f"is a folder, not a {what}") from None
-    except (zipfile.BadZipFile, OSError, EOFError, ValueError) as e:
+    except Exception as e:  # noqa: BLE001 - as in _read_member: whatever the zip layer makes of it
         raise InputError(path, f"not an .npz archive, so not a {what} ({e})") from None
     with z:
         members = [n[:-4] for n in z.namelist() if n.endswith(".npy")]
