@@ -334,6 +334,10 @@ def interrupt_run(tmp: Path, delay: float) -> None:
     time.sleep(delay)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
+    if proc.returncode == 1 and "init_import_site" in err:
+        # the signal came while CPython itself was importing `site`, before a line of ours ran: CPython
+        # reports "Fatal Python error: init_import_site" and exits 1; no program can catch that
+        return
     # -SIGINT: the signal came before Python's own handler was up (interpreter start): the process
     # ends as the default disposition says, silently, and the shell shows 130 for it as well
     assert proc.returncode in (0, 130, -signal.SIGINT), err
