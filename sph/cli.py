@@ -11,7 +11,6 @@ from sph.core.scene import load_scene, parse_overrides
 from sph.core.schema import SceneError
 from sph.driver import options
 from sph.driver.engines import ENGINES
-from sph.driver.options import Parser
 from sph.driver.run import resume, simulate
 from sph.explain import add_parser as add_explain_parser
 from sph.verification.bench import SIZES, bench
@@ -79,7 +78,7 @@ def cmd_verify(args: argparse.Namespace) -> int:
 
 
 def parser() -> argparse.ArgumentParser:
-    ap = Parser(prog="sph", description="Weakly compressible SPH: reference and fast engines, "
+    ap = options.Parser(prog="sph", description="Weakly compressible SPH: reference and fast engines, "
                                  "verification and reports.")
     sub = ap.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="simulate a scene and write a run folder")

@@ -14,8 +14,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from sph.core import expressions
-from sph.core.registry import KERNELS
 from sph.core.files import Array, InputError, read_npz
+from sph.core.registry import KERNELS
 from sph.core.scene import AXES, Block, Scene, SceneError
 
 
@@ -67,14 +67,19 @@ class State:
                        a=None if self.a is None else self.a.copy())
 
 
+def lattice_shape(lower: tuple[float, ...], upper: tuple[float, ...], dx: float) -> tuple[int, ...]:
+    """Points per axis of the cell-centred lattice of spacing dx filling [lower, upper] (at least 1)."""
+    return tuple(max(1, int(round((hi - lo) / dx))) for lo, hi in zip(lower, upper))
+
+
 def lattice_axes(lower: tuple[float, ...], upper: tuple[float, ...], dx: float) -> list[np.ndarray]:
-    """The coordinates lower + (i + 1/2) dx of a cell-centred lattice filling [lower, upper], per axis."""
-    return [lo + (np.arange(max(1, int(round((hi - lo) / dx)))) + 0.5) * dx for lo, hi in zip(lower, upper)]
+    """The coordinates lower + (i + 1/2) dx of that lattice, per axis."""
+    return [lo + (np.arange(n) + 0.5) * dx for lo, n in zip(lower, lattice_shape(lower, upper, dx))]
 
 
 def lattice_count(lower: tuple[float, ...], upper: tuple[float, ...], dx: float) -> int:
     """How many points ``lattice`` lays, without laying them."""
-    return math.prod(max(1, int(round((hi - lo) / dx))) for lo, hi in zip(lower, upper))
+    return math.prod(lattice_shape(lower, upper, dx))
 
 
 def ball_count(dim: int, radius: float, dx: float) -> float:
@@ -171,8 +176,10 @@ def _shell(axes: list[np.ndarray], inside: list[np.ndarray]) -> np.ndarray:
     if len(axes) == 1:
         return axes[0][~inside[0], None]
     whole, rest = _product(axes[1:]), _shell(axes[1:], inside[1:])
-    rows = [np.column_stack([np.full(len(part), q), part])
-            for q, within in zip(axes[0], inside[0]) for part in ((rest if within else whole),)]
+    rows = []
+    for q, within in zip(axes[0], inside[0]):  # a first coordinate inside: only the cross-section's shell
+        part = rest if within else whole
+        rows.append(np.column_stack([np.full(len(part), q), part]))
     return np.concatenate(rows) if rows else np.zeros((0, len(axes)))
 
 

@@ -66,15 +66,18 @@ def available_memory() -> int:
     return max(0, min(limits))
 
 
-def grid_count(scene: Scene) -> int:
-    """Points of the step-6 output grid (0 without "vti" output), counted from its corners."""
-    if "vti" not in scene.output.formats:
-        return 0
+def grid_geometry(scene: Scene) -> tuple[np.ndarray, float, tuple[int, ...]]:
+    """The step-6 output grid's lower corner, spacing and points per axis (nothing laid)."""
     grid = scene.output.grid
     spacing = grid.spacing or scene.discretisation.dx
     lower = np.array(grid.lower or scene.domain.lower, dtype=float)
     upper = np.array(grid.upper or scene.domain.upper, dtype=float)
-    return math.prod(int(n) + 1 for n in np.floor((upper - lower) / spacing + 1e-9))
+    return lower, spacing, tuple(int(n) + 1 for n in np.floor((upper - lower) / spacing + 1e-9))
+
+
+def grid_count(scene: Scene) -> int:
+    """Points of the step-6 output grid (0 without "vti" output), counted from its corners."""
+    return math.prod(grid_geometry(scene)[2]) if "vti" in scene.output.formats else 0
 
 
 def steps_needed(scene: Scene) -> float:

@@ -29,7 +29,7 @@ from sph.driver.checkpoint import CHECKPOINT, load_checkpoint, save_checkpoint, 
 from sph.driver.diagnostics import diagnostics, hydrostatic_check
 from sph.driver.engines import make_engine
 from sph.driver.output import check_free_space, new_run_folder, write_npz, write_vti, write_vtu
-from sph.driver.preflight import grid_count, preflight
+from sph.driver.preflight import grid_count, grid_geometry, preflight
 from sph.driver.report import write_run_report
 from sph.driver.result import RunResult, Snapshot
 from sph.driver.watchdog import Failure, check_state, check_time_step, likely_cause
@@ -60,11 +60,7 @@ def time_step(scene: Scene, state: State) -> float:
 
 def grid_points(scene: Scene) -> tuple[np.ndarray, np.ndarray, float, tuple[int, ...]]:
     """The regular grid of lecture step 6: (points in C order, lower corner, spacing, shape)."""
-    grid = scene.output.grid
-    spacing = grid.spacing or scene.discretisation.dx
-    lower = np.array(grid.lower or scene.domain.lower, dtype=float)
-    upper = np.array(grid.upper or scene.domain.upper, dtype=float)
-    shape = tuple(int(n) + 1 for n in np.floor((upper - lower) / spacing + 1e-9))
+    lower, spacing, shape = grid_geometry(scene)
     axes = [lower[a] + spacing * np.arange(shape[a]) for a in range(scene.dim)]
     mesh = np.meshgrid(*axes, indexing="ij")
     return np.stack([c.ravel() for c in mesh], axis=1), lower, spacing, shape
