@@ -17,6 +17,7 @@ import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterator
+from xml.sax.saxutils import quoteattr
 
 import numpy as np
 from pyevtk.hl import imageToVTK, pointsToVTK
@@ -150,3 +151,16 @@ def write_vti(path: str | Path, lower: np.ndarray, spacing: float, shape: tuple[
     with atomic_path(path) as tmp:
         imageToVTK(str(tmp.with_suffix("")), origin=origin, spacing=(spacing,) * 3,
                    pointData=_vtk_fields(point_data, full))
+
+
+def pvd_text(entries: list[tuple[float, str]]) -> str:
+    """ParaView's collection XML: one DataSet per (simulated time, file relative to the .pvd)."""
+    rows = "".join(f'    <DataSet timestep="{float(t)!r}" part="0" file={quoteattr(name)}/>\n'
+                   for t, name in entries)
+    return ('<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1">\n'
+            f"  <Collection>\n{rows}  </Collection>\n</VTKFile>\n")
+
+
+def write_pvd(path: str | Path, entries: list[tuple[float, str]]) -> None:
+    """A .pvd collection, rewritten whole and renamed into place: it always lists files that exist."""
+    write_text(path, pvd_text(entries))

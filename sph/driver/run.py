@@ -28,7 +28,7 @@ from sph.core.timestep import check_fixed_dt, stable_dt
 from sph.driver.checkpoint import CHECKPOINT, load_checkpoint, save_checkpoint, start_run, write_scene
 from sph.driver.diagnostics import diagnostics, hydrostatic_check
 from sph.driver.engines import make_engine
-from sph.driver.output import check_free_space, new_run_folder, write_npz, write_vti, write_vtu
+from sph.driver.output import check_free_space, new_run_folder, write_npz, write_pvd, write_vti, write_vtu
 from sph.driver.preflight import grid_count, grid_geometry, preflight
 from sph.driver.report import write_run_report
 from sph.driver.result import RunResult, Snapshot
@@ -211,6 +211,7 @@ class Run:
             self.snapshots = [snap]
         if self.folder is not None:
             write_snapshot(self.folder, scene, self.eng, state, snap, len(self.records) - 1)
+            write_collections(self.folder, scene.output.formats, [r["t"] for r in self.records])
 
     def checkpoint(self) -> None:
         driver = {"engine": self.engine, "next_output": self.next_output, "dt_first": self.dt_first,
@@ -365,15 +366,30 @@ def settled_average(records: list[dict], t_end: float) -> dict[str, float]:
     return out
 
 
+# format -> (the name of output k in snapshots/, the ParaView collection of the series beside it)
+SERIES = {"vtu": ("{:05d}.vtu", "particles.pvd"), "vti": ("grid_{:05d}.vti", "grid.pvd")}
+
+
 def write_snapshot(folder: Path, scene: Scene, eng, state: State, snap: Snapshot, index: int) -> None:
     """snapshots/NNNNN.npz always; .vtu particles and the step-6 .vti grid where the scene asks."""
     formats = scene.output.formats
     write_npz(folder / "snapshots" / f"{index:05d}.npz", **snap.arrays())
     if "vtu" in formats:
-        write_vtu(folder / "snapshots" / f"{index:05d}.vtu", snap.x,
+        write_vtu(folder / "snapshots" / SERIES["vtu"][0].format(index), snap.x,
                   {"velocity": snap.v, "density": snap.rho, "pressure": snap.p, "id": snap.id.astype(float),
                    "is_wall": snap.is_wall.astype(float)})
     if "vti" in formats:
         points, lower, spacing, shape = grid_points(scene)
         fields = eng.interpolate(state, points, scene.output.grid.shepard)
-        write_vti(folder / "snapshots" / f"grid_{index:05d}.vti", lower, spacing, shape, fields)
+        write_vti(folder / "snapshots" / SERIES["vti"][0].format(index), lower, spacing, shape, fields)
+
+
+def write_collections(folder: Path, formats: tuple[str, ...], times: list[float]) -> None:
+    """snapshots/particles.pvd and grid.pvd: every .vtu and .vti output so far with its simulated time.
+
+    Built from the run's records (output k at times[k]), which a checkpoint carries: a resumed run
+    rewrites the entries after its checkpoint, so the collection equals that of an unbroken run."""
+    for fmt in ("vtu", "vti"):
+        if fmt in formats:
+            name, collection = SERIES[fmt]
+            write_pvd(folder / "snapshots" / collection, [(t, name.format(k)) for k, t in enumerate(times)])
