@@ -7,7 +7,7 @@ import os
 import sys
 
 from sph.core.protocol import RunDiverged, RunInterrupted
-from sph.core.scene import load_scene, parse_overrides
+from sph.core.scene import load_scene
 from sph.core.schema import SceneError
 from sph.driver import options
 from sph.driver.engines import ENGINES
@@ -26,14 +26,14 @@ EXIT_INTERRUPTED = 130  # as the shell reports a Ctrl-C
 
 def cmd_run(args: argparse.Namespace) -> int:
     if args.resume is not None:
-        if args.scene is not None or args.set or args.allow_unstable_dt or args.allow_large:
+        if args.scene is not None or args.set or args.unset or args.allow_unstable_dt or args.allow_large:
             raise SceneError("--resume", "continues a run as it was: give only the run folder "
                              "(and optionally --t-end to extend it)")
         result = resume(args.resume, t_end=args.t_end, progress=not args.quiet)
     else:
         if args.scene is None:
             raise SceneError("", "give a scene file, or --resume RUN_DIR")
-        overrides = parse_overrides(args.set)
+        overrides = options.overrides(args)
         if args.t_end is not None:  # validated like the file, and reported as the t_end used
             overrides["scene.t_end"] = repr(args.t_end)
         if args.allow_unstable_dt:
@@ -62,7 +62,7 @@ def cmd_crosscheck(args: argparse.Namespace) -> int:
     failed = 0
     for path in args.scenes:
         args.scene = path
-        r = crosscheck(load_scene(path, parse_overrides(args.set)), steps=args.steps)
+        r = crosscheck(load_scene(path, options.overrides(args)), steps=args.steps)
         failed += not r.passed
         print(f"{'PASS' if r.passed else 'FAIL'} {path}: N = {r.particles}; evaluation rho {r.rho:.1e}, "
               f"p {r.p:.1e}, a {r.a:.1e} (bound {RTOL_EVALUATION:g}); positions after {r.steps} steps "
@@ -89,8 +89,7 @@ def parser() -> argparse.ArgumentParser:
                      help="fast (Numba cell lists, default) or reference (readable O(N^2) NumPy)")
     run.add_argument("--t-end", type=float, default=None, help="override scene.t_end [s]")
     run.add_argument("--out", default="reports", help="parent folder of the run folder (default: reports)")
-    run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                     help="override any scene key, e.g. --set discretisation.dx=0.01 (validated like the file)")
+    options.add_overrides(run)
     run.add_argument("--allow-unstable-dt", action="store_true", help="accept a fixed dt above the stability bound")
     run.add_argument("--allow-large", action="store_true",
                      help="go past the preflight's memory and step limits (a run that may not fit or end)")
@@ -120,7 +119,7 @@ def parser() -> argparse.ArgumentParser:
     cross = sub.add_parser("crosscheck", help="reference and fast engine on the same scene must agree")
     cross.add_argument("scenes", nargs="+", help="scene files")
     cross.add_argument("--steps", type=options.steps, default=50, help="steps compared (default 50)")
-    cross.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    options.add_overrides(cross)
     cross.set_defaults(func=cmd_crosscheck)
 
     add_explain_parser(sub)

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from sph.core.protocol import RunDiverged
-from sph.core.scene import Scene, load_scene, parse_overrides
+from sph.core.scene import Scene, load_scene
 from sph.core.state import State, lattice_count, make_state
 from sph.core.timestep import check_fixed_dt
 from sph.driver import options
@@ -442,7 +442,7 @@ def render(e: Explanation) -> str:
 def cmd_explain(args: argparse.Namespace) -> int:
     """``sph explain SCENE [--particles N] [--step K] [--particle ID] [--set KEY=VALUE ...]``."""
     e = explain(args.scene, particles=args.particles, step=args.step, particle=args.particle,
-                overrides=parse_overrides(args.set))
+                overrides=options.overrides(args))
     print(render(e))
     return 0 if e.passed else 1
 
@@ -461,6 +461,5 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="advance K steps first, then explain step K -> K+1 (default 0)")
     p.add_argument("--particle", type=options.whole(0), default=None, metavar="ID",
                    help="the particle to follow (default: the fluid particle nearest the fluid's centre)")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a scene key, as for sph run (an explicit discretisation.dx is kept as given)")
+    options.add_overrides(p, " (an explicit discretisation.dx is kept as given)")
     p.set_defaults(func=cmd_explain)

@@ -126,6 +126,8 @@ def test_bad_particle_masses_exit_2(tmp_path: Path, capsys) -> None:
     (["--set", "discretisaton.dx=0.01"], ["discretisaton", "did you mean 'discretisation'"]),
     (["--set", "fluid.block[0].lower=[-1.0, 0.0]"], ["fluid.block[0]", "outside the domain"]),
     (["--set", "discretisation.dx"], ["--set", "KEY=VALUE"]),
+    (["--unset", "fluid.rho0"], ["fluid.rho0", "required key is missing"]),
+    (["--unset", "effects.gravty"], ["effects.gravty", "no such key", "did you mean 'gravity'"]),
     (["--t-end", "-1"], ["scene.t_end", "must be > 0"]),
     (["--t-end", "inf"], ["scene.t_end", "finite"]),
 ])

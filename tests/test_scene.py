@@ -443,6 +443,38 @@ def test_bad_overrides_name_the_path(key: str, raw: str, path: str, fragment: st
     assert e.path == path and fragment in str(e), str(e)
 
 
+
+def test_an_inline_table_replaces_a_whole_table_and_unset_removes_one() -> None:
+    whole = parse_scene(FULL, {"effects.viscosity": '{model = "artificial", alpha = 0.05}'})
+    assert whole.effects.viscosity == sph.core.scene.Viscosity(model="artificial", alpha=0.05)
+    assert parse_scene(FULL, {"effects.viscosity": None}).effects.active == ("gravity", "pressure")
+    assert parse_scene(FULL, {"walls": None}).walls is None
+    # a key removed takes its default; --unset runs before --set, so a table can be emptied and refilled
+    assert parse_scene(FULL, {"time.cfl": None}).time.cfl == 1.0
+    refilled = parse_scene(FULL, sph.core.scene.parse_overrides(
+        ["effects.viscosity.model=morris", "effects.viscosity.mu=0.5"], ["effects.viscosity"]))
+    assert refilled.effects.viscosity == sph.core.scene.Viscosity(model="morris", mu=0.5)
+    assert len(parse_scene(FULL, {"walls.block[0]": None}).walls.block) == 0
+
+
+@pytest.mark.parametrize("overrides, path, fragments", [
+    ({"effects.viscosity.alpha": None}, "effects.viscosity.alpha", ["no such key"]),
+    ({"effects.viscosity.mue": None}, "effects.viscosity.mue", ["did you mean 'mu'"]),
+    ({"effects.surface.sigma": None}, "effects.surface.sigma", ["no table effects.surface"]),
+    ({"effects.viscosity.model": "artificial"}, "effects.viscosity.alpha",
+     ["needs alpha", "--set 'effects.viscosity={model=\"artificial\", alpha=0.1}'"]),
+    ({"effects.viscosity.model": "laplacian", "effects.viscosity.alpha": "0.1"}, "effects.viscosity.alpha",
+     ["not used by the laplacian model", "--unset effects.viscosity.alpha", "{model=\"laplacian\", mu=1e-3}"]),
+])
+def test_unset_and_model_changes_say_what_to_do(overrides: dict, path: str, fragments: list[str]) -> None:
+    e = error_of(FULL, overrides)
+    assert e.path == path and all(f in str(e) for f in fragments), str(e)
+
+
+def test_unset_arguments_are_keys() -> None:
+    with pytest.raises(SceneError, match="expected a KEY"):
+        sph.core.scene.parse_overrides([], ["effects.viscosity=1"])
+
 # ---- files ------------------------------------------------------------------------------------
 
 def test_load_scene_reads_toml_and_records_its_source(tmp_path: Path) -> None:

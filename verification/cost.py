@@ -27,7 +27,6 @@ import numpy as np
 
 from sph.core.registry import INTEGRATORS as ALL_INTEGRATORS
 from sph.core.registry import KERNELS
-from sph.core.scene import parse_overrides
 from sph.core.state import make_state
 from sph.core.timestep import initial_bound
 from sph.driver import options
@@ -491,7 +490,7 @@ def cost(case_name: str | None = None, budget: float | None = None, resolutions=
 
 def cmd_cost(args: argparse.Namespace) -> int:
     folder, a = cost(args.case, args.budget, args.resolutions, args.kernels, args.h_over_dx, args.integrators,
-                     args.cfl, args.q_max, not args.no_reference, parse_overrides(args.set), args.workers,
+                     args.cfl, args.q_max, not args.no_reference, options.overrides(args), args.workers,
                      args.scheduler, args.out, args.resume)
     print(a["verdict"])
     for c in a["cheapest"]:
@@ -520,8 +519,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--cfl", type=options.real(0.0, 1.0), nargs="+", metavar="C", help="dt safety factors (time.cfl, in (0, 1])")
     p.add_argument("--q-max", type=options.positive, nargs="+", metavar="Q", help="the Gaussian's truncation radii")
     p.add_argument("--no-reference", action="store_true", help="fast engine only")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="a scene override for every point, e.g. --set effects.viscosity.model=laplacian")
+    options.add_overrides(p, " (for every point)")
     p.add_argument("--workers", type=options.workers, default=None, help="local processes (default: all cores)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="run the points on this Dask scheduler "
                    '(needs pip install -e ".[cluster]")')

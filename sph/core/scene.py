@@ -18,7 +18,7 @@ from typing import Any
 from sph.core import registry
 from sph.core.expressions import check_expression
 from sph.core.files import read_toml
-from sph.core.schema import SceneError, as_table, build, in_range, non_negative, positive, spec
+from sph.core.schema import SceneError, as_table, build, did_you_mean, in_range, non_negative, positive, spec
 
 MASS_RULES = ("rest_density", "volume")
 FORMATS = ("npz", "vtu", "vti")
@@ -44,19 +44,22 @@ NAME_LIMIT = 100  # characters of scene.name; a run folder's name adds about 30 
 @dataclass(frozen=True)
 class SceneInfo:
     name: str = spec(check=lambda s: None if 0 < len(s) <= NAME_LIMIT else
-                     f"must be 1 to {NAME_LIMIT} characters long (it names the run folder)")
-    dimension: int = spec(choices=(1, 2, 3))
+                     f"must be 1 to {NAME_LIMIT} characters long (it names the run folder)",
+                     doc=f"the scene's name, which names the run folder; 1 to {NAME_LIMIT} characters")
+    dimension: int = spec(choices=(1, 2, 3), doc="number of space dimensions")
     t_end: float = spec(check=positive, doc="simulated end time [s]")
-    description: str = spec("")
+    description: str = spec("", doc="one line saying what the scene is (free text, kept in the reports)")
 
 
 @dataclass(frozen=True)
 class Discretisation:
     dx: float = spec(check=positive, doc="initial particle spacing [m]")
-    h_over_dx: float = spec(1.3, check=in_range(0.5, 4.0), doc="smoothing length h = h_over_dx * dx")
-    kernel: str = spec("wendland_c2", choices=tuple(registry.KERNELS))
-    formulation: str = spec("lecture", choices=tuple(registry.FORMULATIONS))
-    q_max: float = spec(3.0, check=in_range(1.0, 6.0), doc="gaussian truncation radius in units of h")
+    h_over_dx: float = spec(1.3, check=in_range(0.5, 4.0), doc="smoothing length h = h_over_dx * dx [-]")
+    kernel: str = spec("wendland_c2", choices=tuple(registry.KERNELS), doc="smoothing kernel W")
+    formulation: str = spec("lecture", choices=tuple(registry.FORMULATIONS),
+                            doc="form of the pressure force in the momentum equation")
+    q_max: float = spec(3.0, check=in_range(1.0, 6.0),
+                        doc="gaussian truncation radius in units of h (gaussian kernel only) [-]")
 
     @property
     def h(self) -> float:
@@ -70,11 +73,13 @@ class Discretisation:
 
 @dataclass(frozen=True)
 class Time:
-    integrator: str = spec("symplectic_euler", choices=tuple(registry.INTEGRATORS))
-    dt: float | str = spec("auto", doc='a fixed step [s] or "auto"')
+    integrator: str = spec("symplectic_euler", choices=tuple(registry.INTEGRATORS), doc="time integration scheme")
+    dt: float | str = spec("auto", doc='a fixed step > 0, or "auto": cfl times the stability bound, '
+                           'each step [s]')
     cfl: float = spec(1.0, check=in_range(0.0, 1.0, lo_open=True),
-                      doc="safety factor on the stability bound of the time step")
-    allow_unstable_dt: bool = spec(False)
+                      doc="safety factor on the stability bound of the time step [-]")
+    allow_unstable_dt: bool = spec(False, doc="accept a fixed dt above the stability bound "
+                                   "(like --allow-unstable-dt)")
 
     def validate(self, path: str) -> None:
         if isinstance(self.dt, str) and self.dt != "auto":
@@ -85,9 +90,10 @@ class Time:
 
 @dataclass(frozen=True)
 class Domain:
-    lower: tuple[float, ...] = spec()
-    upper: tuple[float, ...] = spec()
-    periodic: tuple[bool, ...] | None = spec(None, doc="per axis; default: none periodic")
+    lower: tuple[float, ...] = spec(doc="lower corner of the box the fluid starts in, one number per axis [m]")
+    upper: tuple[float, ...] = spec(doc="upper corner; must exceed lower on every axis [m]")
+    periodic: tuple[bool, ...] | None = spec(None, doc="per axis: whether it wraps around at the box faces; "
+                                             "default: none periodic")
 
     def validate(self, path: str) -> None:
         _require_box(path, self.lower, self.upper)
@@ -96,10 +102,11 @@ class Domain:
 @dataclass(frozen=True)
 class Block:
     """A regular lattice of particles filling the box [lower, upper] at spacing dx."""
-    lower: tuple[float, ...] = spec()
-    upper: tuple[float, ...] = spec()
+    lower: tuple[float, ...] = spec(doc="lower corner of the block [m]")
+    upper: tuple[float, ...] = spec(doc="upper corner; must exceed lower on every axis [m]")
     velocity: tuple[float | str, ...] | None = spec(
-        None, doc="per component: a number or an expression in x, y, z (e.g. '-cos(2*pi*x)*sin(2*pi*y)')")
+        None, doc="initial velocity per component: a number or an expression in x, y, z "
+        "(e.g. '-cos(2*pi*x)*sin(2*pi*y)'); default: at rest; fluid blocks only [m/s]")
     hydrostatic: bool = spec(False, doc="start compressed to the exact hydrostatic Tait profile "
                              "under gravity (fluid blocks only), instead of uniform and at p = 0")
 
@@ -115,11 +122,12 @@ class Block:
 @dataclass(frozen=True)
 class Fluid:
     rho0: float = spec(check=positive, doc="rest density [kg/m^3]")
-    block: tuple[Block, ...] = spec((), doc="lattice blocks of fluid")
-    particles: str | None = spec(None, doc="an .npz file with arrays x, v, m (instead of blocks)")
+    block: tuple[Block, ...] = spec((), doc="lattice blocks of fluid; give blocks or particles, not both")
+    particles: str | None = spec(None, doc="an .npz file with arrays x, v, m (instead of blocks), "
+                                 "relative to the scene file")
     mass: str = spec("rest_density", choices=MASS_RULES,
                      doc="rest_density: m so that a lattice at rest sums to rho0; volume: m = rho0 dx^d")
-    jitter: float = spec(0.0, check=in_range(0.0, 0.5), doc="random displacement, fraction of dx")
+    jitter: float = spec(0.0, check=in_range(0.0, 0.5), doc="random displacement, fraction of dx [-]")
     seed: int = spec(0, check=non_negative, doc="seed of the jitter's random numbers")
 
     def validate(self, path: str) -> None:
@@ -132,9 +140,9 @@ class Fluid:
 @dataclass(frozen=True)
 class Container:
     """Walls around the box [lower, upper] on every non-periodic face except those listed as open."""
-    lower: tuple[float, ...] = spec()
-    upper: tuple[float, ...] = spec()
-    open: tuple[str, ...] = spec((), choices=FACES, doc='faces without a wall, e.g. ["+y"]')
+    lower: tuple[float, ...] = spec(doc="lower corner of the box the walls enclose [m]")
+    upper: tuple[float, ...] = spec(doc="upper corner; must exceed lower on every axis [m]")
+    open: tuple[str, ...] = spec((), choices=FACES, doc='faces without a wall, e.g. ["+y"] for an open top')
 
     def validate(self, path: str) -> None:
         _require_box(path, self.lower, self.upper)
@@ -142,9 +150,10 @@ class Container:
 
 @dataclass(frozen=True)
 class Walls:
-    model: str = spec("dummy", choices=tuple(registry.WALL_MODELS))
-    layers: int | None = spec(None, check=positive, doc="default: enough to fill the kernel support")
-    container: Container | None = spec(None)
+    model: str = spec("dummy", choices=tuple(registry.WALL_MODELS), doc="how wall particles take part in the forces")
+    layers: int | None = spec(None, check=positive, doc="layers of wall particles; default: enough to fill "
+                              "the kernel support")
+    container: Container | None = spec(None, doc="walls around a box")
     block: tuple[Block, ...] = spec((), doc="lattice blocks of wall particles")
 
     def validate(self, path: str) -> None:
@@ -154,15 +163,16 @@ class Walls:
 
 @dataclass(frozen=True)
 class Gravity:
-    g: tuple[float, ...] = spec(doc="acceleration [m/s^2], e.g. [0, -9.81]; also any uniform body force")
+    g: tuple[float, ...] = spec(doc="acceleration, e.g. [0, -9.81]; also any uniform body force [m/s^2]")
 
 
 @dataclass(frozen=True)
 class Pressure:
     """Tait equation of state p = k ((rho/rho0)^gamma - 1) + background (lecture step 2)."""
-    c0: float | None = spec(None, check=positive, doc="sound speed [m/s]; k = rho0 c0^2 / gamma")
-    k: float | None = spec(None, check=positive, doc="stiffness [Pa], the lecture's gas constant")
-    gamma: float = spec(7.0, check=in_range(1.0, 10.0))
+    c0: float | None = spec(None, check=positive, doc="sound speed, k = rho0 c0^2 / gamma; give exactly "
+                            "one of c0 and k [m/s]")
+    k: float | None = spec(None, check=positive, doc="stiffness, the lecture's gas constant [Pa]")
+    gamma: float = spec(7.0, check=in_range(1.0, 10.0), doc="Tait exponent [-]")
     background: float = spec(0.0, check=non_negative, doc="background pressure [Pa]")
     clamp_negative: bool = spec(False, doc="set p < 0 to 0 (free surfaces)")
 
@@ -173,26 +183,32 @@ class Pressure:
 
 @dataclass(frozen=True)
 class Viscosity:
-    model: str = spec("laplacian", choices=tuple(registry.VISCOSITY_MODELS))
-    mu: float | None = spec(None, check=non_negative, doc="dynamic viscosity [Pa s] (laplacian, morris)")
-    alpha: float | None = spec(None, check=non_negative, doc="Monaghan's alpha (artificial)")
+    model: str = spec("laplacian", choices=tuple(registry.VISCOSITY_MODELS), doc="viscous force term")
+    mu: float | None = spec(None, check=non_negative, doc="dynamic viscosity, for laplacian and morris "
+                            "(refused by artificial) [Pa s]")
+    alpha: float | None = spec(None, check=non_negative, doc="Monaghan's alpha, for artificial "
+                               "(refused by the others) [-]")
 
     def validate(self, path: str) -> None:
         needs = registry.VISCOSITY_MODELS[self.model].needs
         what = {"mu": "mu (dynamic viscosity, Pa s)", "alpha": "alpha"}
+        example = {"mu": "mu=1e-3", "alpha": "alpha=0.1"}
+        whole = (f"; to replace the whole table: --set '{path}={{model=\"{self.model}\", "
+                 + ", ".join(example[k] for k in needs) + "}'")
         for key in needs:
             if getattr(self, key) is None:
-                raise SceneError(f"{path}.{key}", f"the {self.model} model needs {what[key]}")
+                raise SceneError(f"{path}.{key}", f"the {self.model} model needs {what[key]}{whole}")
         for key in what:
             if key not in needs and getattr(self, key) is not None:
-                raise SceneError(f"{path}.{key}", f"not used by the {self.model} model")
+                raise SceneError(f"{path}.{key}", f"not used by the {self.model} model: remove it with "
+                                 f"--unset {path}.{key}{whole}")
 
 
 @dataclass(frozen=True)
 class Effects:
-    gravity: Gravity | None = spec(None)
-    pressure: Pressure | None = spec(None)
-    viscosity: Viscosity | None = spec(None)
+    gravity: Gravity | None = spec(None, doc="uniform body force; absent: none")
+    pressure: Pressure | None = spec(None, doc="pressure from the equation of state; absent: no pressure force")
+    viscosity: Viscosity | None = spec(None, doc="viscous force; absent: inviscid")
 
     @property
     def active(self) -> tuple[str, ...]:
@@ -203,17 +219,19 @@ class Effects:
 @dataclass(frozen=True)
 class Grid:
     """The regular grid of lecture step 6 (interpolated fields, .vti output)."""
-    spacing: float | None = spec(None, check=positive, doc="default: dx")
-    lower: tuple[float, ...] | None = spec(None, doc="default: domain.lower")
-    upper: tuple[float, ...] | None = spec(None, doc="default: domain.upper")
+    spacing: float | None = spec(None, check=positive, doc="distance between grid points; default: dx [m]")
+    lower: tuple[float, ...] | None = spec(None, doc="lower corner of the grid; default: domain.lower [m]")
+    upper: tuple[float, ...] | None = spec(None, doc="upper corner of the grid; default: domain.upper [m]")
     shepard: bool = spec(True, doc="divide by sum_j V_j W (free surfaces)")
 
 
 @dataclass(frozen=True)
 class Output:
-    every: float | None = spec(None, check=positive, doc="simulated time between outputs; default t_end/20")
-    formats: tuple[str, ...] = spec(("npz",), choices=FORMATS)
-    grid: Grid | None = spec(None)
+    every: float | None = spec(None, check=positive, doc="simulated time between outputs; default: t_end/20 [s]")
+    formats: tuple[str, ...] = spec(("npz",), choices=FORMATS,
+                                    doc="snapshot files: npz particle arrays (always written), vtu particles "
+                                    "and vti grid for ParaView (vti needs [output.grid])")
+    grid: Grid | None = spec(None, doc="a regular grid the fields are interpolated to")
     hydrostatic_check: bool = spec(False, doc="report the bottom pressure against rho0 g H, averaged "
                                    "over the second half of the run (for columns at rest)")
     checkpoint_every: int = spec(1000, check=non_negative, doc="steps between checkpoints for --resume "
@@ -222,14 +240,14 @@ class Output:
 
 @dataclass(frozen=True)
 class Scene:
-    scene: SceneInfo = spec()
-    discretisation: Discretisation = spec()
-    domain: Domain = spec()
-    fluid: Fluid = spec()
-    time: Time = spec(Time())
-    walls: Walls | None = spec(None)
-    effects: Effects = spec(Effects())
-    output: Output = spec(Output())
+    scene: SceneInfo = spec(doc="name, dimension and end time")
+    discretisation: Discretisation = spec(doc="particle spacing, smoothing length, kernel and formulation")
+    domain: Domain = spec(doc="the box of the simulation and its periodic axes")
+    fluid: Fluid = spec(doc="density and initial particles of the fluid")
+    time: Time = spec(Time(), doc="integrator and time step")
+    walls: Walls | None = spec(None, doc="wall particles: a container, blocks or both; absent: no walls")
+    effects: Effects = spec(Effects(), doc="the forces; each absent table is off")
+    output: Output = spec(Output(), doc="what is written, and how often")
     source: str = spec("", doc="the file the scene came from (set by load_scene)", internal=True)
 
     # -- derived quantities used by both engines ------------------------------------------------
@@ -333,15 +351,19 @@ class Scene:
 _KEY = re.compile(r"([^.\[\]]+)(?:\[(\d+)\])?")
 
 
-def _set_key(table: dict, dotted: str, raw: str) -> None:
-    """Apply one ``--set a.b.c=VALUE`` override; VALUE is parsed as a TOML value (bare text: a string).
+def _set_key(table: dict, dotted: str, raw: str | None) -> None:
+    """Apply one ``--set a.b.c=VALUE`` override; VALUE is parsed as a TOML value (bare text: a string),
+    so an inline table ``{model="laplacian", mu=1e-3}`` replaces a whole table. ``raw = None`` is
+    ``--unset a.b.c``: the key (or table) is removed, and its default applies.
 
     A key may index an array of tables: ``fluid.block[0].upper=[1.0, 0.5]``.
     """
-    try:
-        value = tomllib.loads(f"v = {raw}")["v"]
-    except tomllib.TOMLDecodeError:
-        value = raw
+    value: Any = None
+    if raw is not None:
+        try:
+            value = tomllib.loads(f"v = {raw}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = raw
     parts = dotted.split(".")
     node: Any = table
     for n, part in enumerate(parts):
@@ -355,8 +377,14 @@ def _set_key(table: dict, dotted: str, raw: str) -> None:
         if not isinstance(node, dict):
             raise SceneError(dotted, f"'{parts[n - 1]}' is not a table")
         if index is None:
-            if last:
+            if last and raw is None:
+                if name not in node:
+                    raise SceneError(dotted, "--unset: the scene has no such key" + did_you_mean(name, node))
+                del node[name]
+            elif last:
                 node[name] = value
+            elif raw is None and name not in node:
+                raise SceneError(dotted, f"--unset: the scene has no table {'.'.join(parts[:n + 1])}")
             else:
                 node = node.setdefault(name, {})
             continue
@@ -365,15 +393,22 @@ def _set_key(table: dict, dotted: str, raw: str) -> None:
         if not isinstance(items, list) or not int(index) < len(items):
             count = len(items) if isinstance(items, list) else 0
             raise SceneError(dotted, f"there is no {where}[{index}] (the scene has {count})")
-        if last:
+        if last and raw is None:
+            del items[int(index)]
+        elif last:
             items[int(index)] = value
         else:
             node = items[int(index)]
 
 
-def parse_overrides(items: list[str]) -> dict[str, str]:
-    """``--set KEY=VALUE`` arguments as {KEY: VALUE} (the values are parsed by parse_scene)."""
-    out = {}
+def parse_overrides(items: list[str], unset: list[str] | tuple[str, ...] = ()) -> dict[str, str | None]:
+    """``--set KEY=VALUE`` and ``--unset KEY`` arguments as {KEY: VALUE}, None for a key to remove,
+    applied in that order (the values are parsed by parse_scene)."""
+    out: dict[str, str | None] = {}
+    for key in unset:
+        if not key.strip() or "=" in key:
+            raise SceneError("--unset", f"expected a KEY (e.g. effects.viscosity), got {key!r}")
+        out[key.strip()] = None
     for item in items:
         key, sep, value = item.partition("=")
         if not sep or not key.strip():
@@ -382,8 +417,8 @@ def parse_overrides(items: list[str]) -> dict[str, str]:
     return out
 
 
-def parse_scene(table: dict, overrides: dict[str, str] | None = None, source: str = "") -> Scene:
-    """Validate a TOML table (plus ``--set`` style overrides) into a Scene."""
+def parse_scene(table: dict, overrides: dict[str, str | None] | None = None, source: str = "") -> Scene:
+    """Validate a TOML table (plus ``--set`` style overrides; None removes a key) into a Scene."""
     table = copy.deepcopy(table)
     for key, raw in (overrides or {}).items():
         _set_key(table, key, raw)
@@ -393,7 +428,7 @@ def parse_scene(table: dict, overrides: dict[str, str] | None = None, source: st
     return build(Scene, table)
 
 
-def load_scene(path: str | Path, overrides: dict[str, str] | None = None) -> Scene:
+def load_scene(path: str | Path, overrides: dict[str, str | None] | None = None) -> Scene:
     """Read and validate a scene file. Raises SceneError (with the TOML path) on any problem."""
     table = read_toml(path, "scene file")
     return parse_scene(table, overrides, source=str(path))

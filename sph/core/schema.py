@@ -31,14 +31,17 @@ def spec(default: Any = REQUIRED, *, check: Callable[[Any], str | None] | None =
          choices: tuple | None = None, doc: str = "", internal: bool = False) -> Any:
     """A dataclass field with a validation rule: ``check(value)`` returns an error text or None.
 
-    An ``internal`` field is set by the program, not by scene files: it is never suggested or listed
-    as an allowed key (the caller refuses it in user input).
+    ``doc`` is one line for docs/scenes.md; a number's doc ends in its SI unit in brackets, ``[m]``,
+    or ``[-]`` if dimensionless. An ``internal`` field is set by the program, not by scene files: it
+    is never suggested or listed as an allowed key (the caller refuses it in user input).
     """
     meta = {"check": check, "choices": choices, "doc": doc, "internal": internal}
     return dataclasses.field(default=default, metadata=meta)
 
 
 # ---- reusable checks -------------------------------------------------------------------------
+
+# Each carries ``allowed``, the values it accepts in words, for docs/scenes.md (sph.core.scene_doc).
 
 def positive(x: Any) -> str | None:
     values = x if isinstance(x, tuple) else (x,)
@@ -50,10 +53,17 @@ def non_negative(x: Any) -> str | None:
     return None if all(v >= 0 for v in values) else "must be >= 0"
 
 
+positive.allowed = "> 0"  # type: ignore[attr-defined]
+non_negative.allowed = ">= 0"  # type: ignore[attr-defined]
+
+
 def in_range(lo: float, hi: float, *, lo_open: bool = False) -> Callable[[Any], str | None]:
+    interval = f"{'(' if lo_open else '['}{lo}, {hi}]"
+
     def check(x: Any) -> str | None:
         ok = (lo < x if lo_open else lo <= x) and x <= hi
-        return None if ok else f"must be in {'(' if lo_open else '['}{lo}, {hi}]"
+        return None if ok else f"must be in {interval}"
+    check.allowed = interval  # type: ignore[attr-defined]
     return check
 
 

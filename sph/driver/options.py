@@ -11,6 +11,8 @@ import math
 import os
 from typing import Callable, NoReturn
 
+from sph.core.scene import parse_overrides
+
 
 class Parser(argparse.ArgumentParser):
     """An ArgumentParser whose errors are one line (and a pointer to --help), exit status 2."""
@@ -64,3 +66,19 @@ positive = real()
 workers = whole(1)
 steps = whole(1)
 
+
+
+def add_overrides(parser: argparse.ArgumentParser, note: str = "") -> None:
+    """``--set KEY=VALUE`` and ``--unset KEY``, the scene overrides of every command that reads a scene."""
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a scene key, validated like the file: --set discretisation.dx=0.01; an "
+                             "inline table replaces a whole table: --set 'effects.viscosity={model=\"laplacian\", "
+                             "mu=1e-3}'" + note)
+    parser.add_argument("--unset", action="append", default=[], metavar="KEY",
+                        help="remove a scene key or a whole table (its default applies), e.g. "
+                             "--unset effects.viscosity; applied before --set")
+
+
+def overrides(args: argparse.Namespace) -> dict[str, str | None]:
+    """The scene overrides of ``add_overrides`` as parse_scene takes them (None: remove the key)."""
+    return parse_overrides(args.set, args.unset)
