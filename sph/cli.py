@@ -10,6 +10,7 @@ from sph.core.protocol import RunDiverged, RunInterrupted
 from sph.core.scene import load_scene
 from sph.core.schema import SceneError
 from sph.driver import options
+from sph.driver.animate import add_parser as add_animate_parser
 from sph.driver.engines import ENGINES
 from sph.driver.run import resume, simulate
 from sph.explain import add_parser as add_explain_parser
@@ -123,6 +124,7 @@ def parser() -> argparse.ArgumentParser:
     cross.set_defaults(func=cmd_crosscheck)
 
     add_explain_parser(sub)
+    add_animate_parser(sub)
     add_converge_parser(sub)
     add_cost_parser(sub)
     return ap
