@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import math
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -26,10 +27,11 @@ import numpy as np
 from sph.core.protocol import RunDiverged
 from sph.core.scene import Scene, load_scene
 from sph.core.state import State, lattice_count, make_state
-from sph.core.timestep import check_fixed_dt
+from sph.core.timestep import check_fixed_dt, dt_bounds
 from sph.driver import options
 from sph.driver.preflight import preflight
-from sph.driver.run import time_step
+from sph.driver.run import step_maxima, time_step
+from sph.reference import forces
 from sph.reference.engine import ReferenceEngine, Term
 from sph.reference.eos import tait_pressure
 from sph.reference.forces import Fields
@@ -115,6 +117,68 @@ def _where(term: Term) -> str:
     return f"{folder.replace('.', '/')}.py: {func.__name__}"
 
 
+# ---- the lecture beside the scene's choices ---------------------------------------------------------
+
+THE_LECTURES = "the lecture's"
+NO_COUNTERPART = "no lecture counterpart"
+
+
+def lecture_choices(scene: Scene) -> tuple[list[str], list[str]]:
+    """(the scene's choices that are the lecture's, the others with what the lecture has instead)."""
+    disc, visc, walls = scene.discretisation, scene.effects.viscosity, scene.walls
+    clamped = scene.effects.pressure is not None and scene.effects.pressure.clamp_negative
+    ours, others = [], []
+    for lecture, text in (
+            (disc.kernel == "gaussian", f"kernel {disc.kernel}" + ("" if disc.kernel == "gaussian" else
+                                                                   " (the lecture's is the Gaussian)")),
+            (disc.formulation == "lecture", f"formulation {disc.formulation}" + (
+                "" if disc.formulation == "lecture" else " (the lecture's form is printed beside its terms)")),
+            (visc is None or visc.model == "laplacian" and disc.formulation == "lecture",
+             "" if visc is None else f"viscosity {visc.model}" + (
+                 "" if visc.model == "laplacian" and disc.formulation == "lecture" else
+                 f" ({NO_COUNTERPART}: a numerical viscosity)" if visc.model == "artificial" else
+                 " (the lecture's mu/2 Laplacian form is printed beside it)")),
+            (scene.time.integrator == "symplectic_euler", f"integrator {scene.time.integrator}" + (
+                "" if scene.time.integrator == "symplectic_euler" else f" ({NO_COUNTERPART})")),
+            (False, "" if walls is None else f"walls {walls.model} (the lecture names no walls" + (
+                ": fixed particles that take part in the sums like fluid, docs/guide.md)" if walls.model == "dummy"
+                else f"; {NO_COUNTERPART})")),
+            (False, "pressure clamped at 0 (clamp_negative: the lecture's Tait law leaves p < 0, a tension "
+                    "at free surfaces)" if clamped else "")):
+        if text:
+            (ours if lecture else others).append(text)
+    return ours, others
+
+
+def lecture_counterpart(scene: Scene, term: Term) -> tuple[partial | None, str]:
+    """The lecture's own form of a force term, as a reference/forces.py function to evaluate on the
+    same particles, or None with the reason (the term is the lecture's, or it has no counterpart)."""
+    disc, visc = scene.discretisation, scene.effects.viscosity
+    if term.name == "gravity":
+        return None, f"{THE_LECTURES} term"
+    if term.name == "pressure":
+        if disc.formulation == "lecture":
+            return None, f"{THE_LECTURES} term"
+        return partial(forces.pressure_lecture), f"{THE_LECTURES} averaged form on the same particles"
+    if visc.model == "laplacian" and disc.formulation == "lecture":
+        return None, f"{THE_LECTURES} term"
+    if visc.model == "artificial":
+        return None, (f"{NO_COUNTERPART}: a numerical viscosity for impacts (Monaghan 1992), not the fluid's "
+                      "mu Laplacian(v)")
+    return (partial(forces.viscosity_laplacian, mu=visc.mu),
+            f"{THE_LECTURES} mu/2 (v_j V_j - v_i V_i) lapW_ij with the same mu")
+
+
+def _why_zero(scene: Scene, name: str) -> str:
+    """Why every pair of a term can be zero at a particle (printed when they all are)."""
+    visc = scene.effects.viscosity
+    if name == "viscosity" and visc.model == "artificial":
+        return "the artificial viscosity acts only on approaching pairs (v_ij . x_ij < 0), and none approaches"
+    if name == "viscosity":
+        return "a viscous force needs a velocity difference, and i moves as its neighbours do"
+    return "the pair forces cancel"
+
+
 @dataclass
 class Neighbour:
     """One neighbour j of particle i: geometry, kernel values, its fields and its pair contributions."""
@@ -165,6 +229,9 @@ class Explanation:
     v_shepard: np.ndarray
     shepard: float
     term_info: dict[str, tuple[str, str]] = field(default_factory=dict)  # term -> (file: function, equation)
+    lecture: dict[str, tuple[np.ndarray | None, str]] = field(default_factory=dict)  # term -> (lecture's a_i, note)
+    bounds: dict[str, float] = field(default_factory=dict)  # the time step's bounds by name [s]
+    depth: float | None = None        # below the top of the fluid along g [m], for rho0 |g| (H - y)
     checks: dict[str, float] = field(default_factory=dict)
 
     @property
@@ -247,6 +314,23 @@ def _traced_step(engine: ReferenceEngine, state: State, dt: float, pid: int):
     return update, last["m"], last["m/s"]
 
 
+def _lecture_value(scene: Scene, term: Term, pairs: Pairs, fields: Fields, i: int) -> tuple[np.ndarray | None, str]:
+    """The lecture's form of ``term`` at particle i on the same pairs and fields, and what it is."""
+    function, note = lecture_counterpart(scene, term)
+    return (None if function is None else function(pairs, fields)[i]), note
+
+
+def _depth(scene: Scene, state: State, i: int) -> float | None:
+    """How far particle i lies below the top of the fluid along gravity [m]: the highest fluid
+    particle plus dx/2 (where its lattice cell ends); None without gravity."""
+    g = scene.effects.gravity
+    if g is None or not np.any(g.g):
+        return None
+    up = -np.asarray(g.g, float) / np.linalg.norm(g.g)
+    height = state.x[state.fluid] @ up
+    return float(height.max() + 0.5 * scene.discretisation.dx - state.x[i] @ up)
+
+
 def _checks(e: Explanation, ev, pair_terms: list[str]) -> dict[str, float]:
     """Every printed piece against the engine, relative to the quantity's physical scale."""
     s = e.scene
@@ -323,7 +407,9 @@ def explain(path: str | Path, particles: int = DEFAULT_PARTICLES, step: int = 0,
         update=update, x_new=x_new, v_new=v_new, x_engine=after.x[k].copy(),
         v_engine=after.v[k].copy(), v_interpolated=raw["velocity"][0], v_shepard=shepard["velocity"][0],
         shepard=float(raw["shepard"][0]),
-        term_info={term.name: (_where(term), term.formula) for term in engine.terms})
+        term_info={term.name: (_where(term), term.formula) for term in engine.terms},
+        lecture={term.name: _lecture_value(scene, term, pairs, fields, i) for term in engine.terms},
+        bounds=dt_bounds(scene, *step_maxima(scene, state)), depth=_depth(scene, state, i))
     e.checks = _checks(e, ev, [term.name for term in engine.terms if term.pairwise])
     return e
 
@@ -333,6 +419,18 @@ def explain(path: str | Path, particles: int = DEFAULT_PARTICLES, step: int = 0,
 def _vec(v: np.ndarray, digits: int = 6) -> str:
     """(+1.5, -9.81): a vector's components with their signs (negative zeros printed as +0)."""
     return "(" + ", ".join(f"{c + 0.0:+.{digits}g}" for c in np.asarray(v, float)) + ")"
+
+
+def _dt_reason(s: Scene, e: Explanation) -> str:
+    """Where this step's dt comes from: the fixed time.dt against the bound, or cfl x the active bound."""
+    if not e.bounds:
+        return "fixed (time.dt)"
+    active = min(e.bounds, key=e.bounds.get)
+    listed = ", ".join(f"{name} {value:.4g} s" for name, value in e.bounds.items())
+    if not isinstance(s.time.dt, str):
+        return f"fixed (time.dt), {e.dt / e.bounds[active]:.3g} of the stability bound ({listed}; sph/core/timestep.py)"
+    return (f"auto: cfl {s.time.cfl:g} x the {active} bound, the smallest of {listed} "
+            f"(sph/core/timestep.py: stable_dt)")
 
 
 def render(e: Explanation) -> str:
@@ -350,13 +448,15 @@ def render(e: Explanation) -> str:
         f"formulation {disc.formulation}, integrator {s.time.integrator}")
     walls = f"; walls: {s.walls.model}" if s.walls is not None else ""
     add(f"  {e.n_fluid} fluid + {e.n_wall} wall particles; effects: {', '.join(s.effects.active) or 'none'}{walls}")
+    ours, others = lecture_choices(s)
+    add("  the lecture's choices: " + (", ".join(ours) or "none"))
+    add("  not the lecture's: " + (", ".join(others) or "none"))
     if s.effects.pressure is not None:
         add(f"  EOS: rho0 = {fluid.rho0:g} kg/m^3, c0 = {s.c0:.6g} m/s, gamma = {s.effects.pressure.gamma:g}, "
             f"k = rho0 c0^2 / gamma = {s.k:.6g} Pa")
     add(f"  units: SI; in {d}-D masses are {mass_unit}" + (" (per unit depth), densities kg/m^3 as in the scene"
                                                          if d < 3 else ", densities kg/m^3"))
-    add(f"  state after {e.step} steps: t = {e.t:.6g} s; this step dt = {e.dt:.6g} s"
-        + (" (auto: cfl x the stability bound, sph/core/timestep.py: stable_dt)" if isinstance(s.time.dt, str) else ""))
+    add(f"  state after {e.step} steps: t = {e.t:.6g} s; this step dt = {e.dt:.6g} s, " + _dt_reason(s, e))
     add(f"  particle i = id {e.id}: x_i = {_vec(e.x, 10)} m, v_i = {_vec(e.v)} m/s, m_i = {e.m:.6g} {mass_unit}")
     add("")
 
@@ -365,14 +465,18 @@ def render(e: Explanation) -> str:
     add(f"  {len(e.neighbours)} neighbours within the support {disc.support:.6g} m "
         f"(reference/pairs.py: Pairs), nearest first:")
     add(f"  {'j':>6} {'kind':5} {'r_ij [m]':>11} {'q=r/h':>7} {'W_ij [1/m^' + str(d) + ']':>14} "
-        f"{'|gradW_ij| [1/m^' + str(d + 1) + ']':>20} {'m_j W_ij [kg/m^3]':>18} {'rho_j':>10} {'p_j [Pa]':>11}")
+        f"{'|gradW_ij| [1/m^' + str(d + 1) + ']':>20} {'m_j W_ij [kg/m^3]':>18} {'rho_j [kg/m^3]':>15} "
+        f"{'p_j [Pa]':>11}")
     for nb in e.neighbours:
         add(f"  {nb.id:>6} {'wall' if nb.wall else 'fluid':5} {nb.r:11.5g} {nb.r / disc.h:7.4f} {nb.W:14.6g} "
-            f"{nb.gradW:20.6g} {nb.m * nb.W:18.6g} {nb.rho:10.6g} {nb.p:11.5g}")
+            f"{nb.gradW:20.6g} {nb.m * nb.W:18.6g} {nb.rho:15.6g} {nb.p:11.5g}")
+    by_kind = {kind: sum(nb.m * nb.W for nb in e.neighbours if nb.wall == (kind == "wall")) for kind in ("fluid", "wall")}
+    add(f"  sum_j m_j W_ij over the neighbours = {sum(by_kind.values()):.6g} kg/m^3 "
+        f"(fluid {by_kind['fluid']:.6g}, wall {by_kind['wall']:.6g})")
     add(f"  self term m_i W(0) = {e.m:.6g} x {e.W0:.6g} = {e.m * e.W0:.6g} kg/m^3")
-    add(f"  rho_i = {e.rho_sum:.10g} kg/m^3   (engine: {e.rho_engine:.10g}; rho_i/rho0 - 1 = "
-        f"{e.rho_sum / fluid.rho0 - 1:+.4g})")
-    if s.walls is not None and s.walls.model == "adami":
+    add(f"  rho_i = {e.m * e.W0:.6g} + {sum(by_kind.values()):.6g} = {e.rho_sum:.10g} kg/m^3   (engine: "
+        f"{e.rho_engine:.10g}; rho_i/rho0 - 1 = {e.rho_sum / fluid.rho0 - 1:+.4g})")
+    if s.walls is not None and s.walls.model == "adami" and any(nb.wall for nb in e.neighbours):
         add("  (wall rho_j, p_j above are the Adami values the force terms use: reference/walls.py: adami_model)")
     add("")
 
@@ -386,10 +490,16 @@ def render(e: Explanation) -> str:
             f"+ {pressure.background:g} Pa = {s.k * ratio + pressure.background:.6g} Pa"
             + (" -> clamped to 0 (clamp_negative)" if pressure.clamp_negative and ratio < 0 else ""))
         add(f"  (engine: {e.p_engine:.6g} Pa)")
+        if e.depth is not None:
+            g = float(np.linalg.norm(s.effects.gravity.g))
+            still = fluid.rho0 * g * e.depth
+            add(f"  at rest it would be rho0 |g| (H - y_i) = {fluid.rho0:g} x {g:g} x {e.depth:.6g} = {still:.6g} Pa "
+                f"(H - y_i: depth below the top of the fluid + dx/2)"
+                + (f"; p_i is {e.p_engine / still:.4g} of it" if still > 0 else ""))
     add("")
 
     add("Step 3  forces, as accelerations a_i = f_i / rho_i [m/s^2] (slip 1: the lecture's f_i are force "
-        "densities; step 4 divides by m_i)")
+        "densities, so the harness divides by rho_i where the lecture's step 4 writes m_i)")
     add("  terms from the scene's effects [reference/engine.py: force_terms]:")
     for name, parts in e.terms.items():
         where, formula = e.term_info[name]
@@ -402,6 +512,9 @@ def render(e: Explanation) -> str:
         add(f"      {'term total':28} {_vec(e.term_engine[name])} m/s^2"
             + (f"   (force density rho_i a_i = {_vec(e.rho_engine * e.term_engine[name])} N/m^3)"
                if "all" not in parts else ""))  # a body force's density rho_i g says nothing new
+        value, note = e.lecture[name]
+        add(f"      {THE_LECTURES + ' form':28} {_vec(value)} m/s^2   ({note})" if value is not None
+            else f"      ({note})")
     if not e.terms:
         add("  the scene names no effect: a_i = 0")
     add(f"  {'sum of the pieces':34} {_vec(e.a_sum)} m/s^2")
@@ -414,6 +527,9 @@ def render(e: Explanation) -> str:
         for nb in e.neighbours:
             add(f"  {nb.id:>6} {'wall' if nb.wall else 'fluid':5} "
                 + " ".join(f"{_vec(nb.terms[name]):>{14 * d}}" for name in pair_names))
+        for name in pair_names:
+            if e.neighbours and all(not np.any(nb.terms[name]) for nb in e.neighbours):
+                add(f"  ({name}: every pair is zero here: {_why_zero(s, name)})")
     add("")
 
     add(f"Steps 4-5  velocity and position   [reference/integrate.py: {s.time.integrator}]")

@@ -73,6 +73,45 @@ def test_lecture_formulation_laplacian_viscosity_and_gaussian():
     assert np.abs(e.term_engine["viscosity"]).max() > 0
 
 
+
+def test_the_lecture_scene_is_the_lecture_but_for_its_walls(capsys):
+    assert run_cli(str(ROOT / "scenes" / "lecture_2d.toml"), "--particles", "40") == 0
+    out = capsys.readouterr().out
+    assert ("the lecture's choices: kernel gaussian, formulation lecture, viscosity laplacian, "
+            "integrator symplectic_euler") in out
+    assert "not the lecture's: walls dummy (the lecture names no walls" in out
+    assert "pressure clamped at 0 (clamp_negative" in out
+    assert "no lecture counterpart" not in out and out.count("(the lecture's term)") == 3
+    assert "fixed (time.dt), " in out and "of the stability bound (acoustic" in out
+
+
+def test_other_methods_show_the_lecture_value_beside_them_or_say_there_is_none():
+    """The monaghan pressure and the Morris viscosity get the lecture's form on the same particles,
+    evaluated independently here with reference/forces.py; artificial viscosity has no counterpart."""
+    from sph.reference import forces
+    from sph.reference.engine import ReferenceEngine
+    from sph.reference.forces import Fields
+    from sph.core.state import make_state
+
+    e = explain(ROOT / "scenes" / "poiseuille_2d.toml", particles=60, step=0, particle=0)
+    scene, state = shrink(ROOT / "scenes" / "poiseuille_2d.toml", 60)
+    engine = ReferenceEngine(scene)
+    state = make_state(scene)
+    pairs = engine.find_pairs(state)
+    rho, p = engine.density_and_pressure(pairs, state)
+    fields = Fields(state.m, *engine.walls(pairs, state, rho, p))
+    i = int(np.flatnonzero(state.id == 0)[0])
+    assert scene.discretisation.formulation == "monaghan" and scene.effects.viscosity.model == "morris"
+    np.testing.assert_allclose(e.lecture["pressure"][0], forces.pressure_lecture(pairs, fields)[i], rtol=1e-12)
+    mu = scene.effects.viscosity.mu
+    np.testing.assert_allclose(e.lecture["viscosity"][0], forces.viscosity_laplacian(pairs, fields, mu)[i],
+                               rtol=1e-12, atol=1e-15)
+    text = render(explain(ROOT / "scenes" / "hydrostatic_2d.toml", particles=40))
+    assert "no lecture counterpart: a numerical viscosity" in text and "kernel wendland_c2 (the lecture's is" in text
+    assert "auto: cfl 1 x the acoustic bound" in text and "rho0 |g| (H - y_i)" in text
+    assert "(viscosity: every pair is zero here: the artificial viscosity acts only on approaching pairs" in text
+    assert "Adami values" not in text  # the default particle sits in the middle, with no wall neighbour
+
 def test_explicit_euler_and_hand_made_update():
     e = explain(ROOT / "scenes" / "hydrostatic_2d.toml", particles=50, step=3,
                 overrides={"time.integrator": '"explicit_euler"'})

@@ -14,18 +14,23 @@ import numpy as np
 from sph.core.scene import Scene, SceneError
 
 
-def stable_dt(scene: Scene, v_max: float, a_max: float) -> float:
-    """The largest stable step for the scene at the given velocity and acceleration maxima."""
+def dt_bounds(scene: Scene, v_max: float, a_max: float) -> dict[str, float]:
+    """Each bound that applies, by name: acoustic, viscous, body (the module's formulas)."""
     h = scene.discretisation.h
-    bounds = []
+    bounds = {}
     if scene.c0 > 0 or v_max > 0:
-        bounds.append(0.25 * h / (scene.c0 + v_max))
+        bounds["acoustic"] = 0.25 * h / (scene.c0 + v_max)
     visc = scene.effects.viscosity
     if visc is not None and visc.mu:
-        bounds.append(0.125 * h**2 * scene.fluid.rho0 / visc.mu)
+        bounds["viscous"] = 0.125 * h**2 * scene.fluid.rho0 / visc.mu
     if a_max > 0:
-        bounds.append(0.25 * math.sqrt(h / a_max))
-    return min(bounds) if bounds else math.inf
+        bounds["body"] = 0.25 * math.sqrt(h / a_max)
+    return bounds
+
+
+def stable_dt(scene: Scene, v_max: float, a_max: float) -> float:
+    """The largest stable step for the scene at the given velocity and acceleration maxima."""
+    return min(dt_bounds(scene, v_max, a_max).values(), default=math.inf)
 
 
 def initial_bound(scene: Scene, v: np.ndarray) -> float:

@@ -40,18 +40,20 @@ def _max_norm(vectors: np.ndarray, where: np.ndarray) -> float:
     return math.sqrt(float(np.max(np.einsum("ij,ij->i", vectors, vectors), where=where, initial=0.0)))
 
 
+def step_maxima(scene: Scene, state: State) -> tuple[float, float]:
+    """(|v|max, |a|max) over the fluid, as the time step sees them: gravity before any acceleration."""
+    fluid = state.fluid
+    if state.a is not None:
+        return _max_norm(state.v, fluid), _max_norm(state.a, fluid)
+    g = scene.effects.gravity
+    return _max_norm(state.v, fluid), (float(np.linalg.norm(g.g)) if g is not None else 0.0)
+
+
 def time_step(scene: Scene, state: State) -> float:
     """The fixed dt, or cfl times the stability bound at the current |v|max and |a|max."""
     if not isinstance(scene.time.dt, str):
         return scene.time.dt
-    fluid = state.fluid
-    v_max = _max_norm(state.v, fluid)
-    if state.a is not None:
-        a_max = _max_norm(state.a, fluid)
-    else:
-        g = scene.effects.gravity
-        a_max = float(np.linalg.norm(g.g)) if g is not None else 0.0
-    dt = scene.time.cfl * stable_dt(scene, v_max, a_max)
+    dt = scene.time.cfl * stable_dt(scene, *step_maxima(scene, state))
     if not math.isfinite(dt):
         raise ValueError("no time-step bound applies (no pressure, viscosity, velocity or force): "
                          "give time.dt explicitly")
