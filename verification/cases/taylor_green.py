@@ -12,7 +12,7 @@ p = -rho U^2 (cos 4 pi x + cos 4 pi y) / 4 (the harness has no way to set a pres
 the density). The flow builds its pressure field acoustically within ~ L / c0 = 0.1 s; that costs
 little (the pressure field's energy is <p^2> / (2 rho c0^2) ~ 1e-3 of the kinetic energy).
 
-What limits the accuracy, and why the case does not run the shipped settings. Every particle of the
+What limits the accuracy, and why neither the case nor the shipped scene runs the earlier settings. Every particle of the
 exact flow near the hyperbolic stagnation points (x, y = 1/4, 3/4) is stretched along one axis and
 squeezed along the other at the strain rate 2 pi U / L: the lattice there is anisotropic by
 e^{2 pi t} (1.9 : 1 at t = 0.1, 3.5 : 1 at 0.2, 23 : 1 at 0.5). Summation density over an
@@ -21,7 +21,7 @@ the lattice along the exact trajectories (RK4) and evaluating the engine's densi
 |rho/rho0 - 1| = 2.3 % at t = 0.1 and 20 % at 0.2 for h/dx = 1.3; 0.3 % and 3.3 % for h/dx = 2
 (independent of dx: it depends on the lattice's shape, not its size). Through the Tait EOS
 (k = rho0 c0^2 / 7) that is a spurious pressure of rms 2.7 at t = 0.1 for h/dx = 1.3, five times
-the flow's own pressure amplitude 0.5, and the vortex breaks up: with the shipped settings
+the flow's own pressure amplitude 0.5, and the vortex breaks up: with the scene's earlier settings
 (h/dx = 1.3, background pressure 5, t_end = 0.5) the kinetic energy is 2 % of the analytic at 0.5 s
 and the fitted rates are off by +530 % (KE) and +430 % (max|v|). A background pressure makes it
 worse, not better: the lattice's spurious change of volume does work against it at first order
@@ -30,7 +30,8 @@ KE down 16 % by t = 0.08 with p_b = 5, 2 % with p_b = 0). A larger c0 also makes
 spurious pressure scales with k). Resolution does not help (1/32, 1/50, 1/64 alike); a wider kernel
 does (h/dx = 2.5 keeps the density error small up to t ~ 0.2), and so does a shorter run.
 
-So the case runs h/dx = 2.5, background 0, t_end = 0.2 (KE decays to 73 %) and fits over that.
+So the case runs h/dx = 2.5, background 0, t_end = 0.2 (KE decays to 73 %), as the shipped scene now
+does, and fits over that.
 Over longer runs no setting of this engine (summation density, no particle shifting or transport
 velocity) holds 10 %; see ``notes`` and the final report for the figures tried.
 """
@@ -55,8 +56,8 @@ TITLE = ("Taylor-Green vortex, Re = 100: decay of the kinetic energy and max|v| 
 WHAT = ("The 2-D Taylor-Green vortex in the unit periodic box (scenes/taylor_green_2d.toml: Re = 100, U = 1, "
         "c0 = 10 U, Wendland C2, monaghan formulation, leapfrog) from a uniform lattice with the analytic "
         "velocity and a uniform initial pressure (positions set the density; the analytic pressure is not "
-        "imposed), run with h/dx = 2.5, no background pressure and t_end = 0.2 (the shipped h/dx = 1.3, "
-        "background 5 and t_end = 0.5 break the vortex up: see notes). The decay rates are fitted by least "
+        "imposed), run as shipped: h/dx = 2.5, no background pressure and t_end = 0.2 (the scene's earlier "
+        "h/dx = 1.3, background 5 and t_end = 0.5 break the vortex up: see notes). The decay rates are fitted by least "
         "squares to log(KE) and log(max|v|) against t over all outputs (every 0.01); the figures are their "
         "relative errors against -16 pi^2 / Re and -8 pi^2 / Re, for the Morris viscosity and the monaghan "
         "formulation's Laplacian-of-kernel viscosity. Bound 10 % or tighter, from the measured figures.")
@@ -86,10 +87,11 @@ BOUNDS = {  # profile: {model: (ke, vmax)}
     "default": {"morris": (0.030, 0.024), "laplacian": (0.021, 0.015)},    # [-2.3, -1.8], [-1.6, -1.1]
     "full": {"morris": (0.024, 0.033), "laplacian": (0.008, 0.017)},       # [-1.8, -2.5], [-0.6, -1.3]
 }
-# Runs for the record in the default and full profiles (not checked): the shipped scene as it
-# stands (dx = 1/32), and the case's run (morris) with the shipped background pressure put back.
+# Runs for the record in the default and full profiles (not checked): the scene's earlier settings
+# (dx = 1/32), and the case's run (morris) with the earlier background pressure put back.
+EARLIER = {"discretisation.h_over_dx": "1.3", "effects.pressure.background": "5.0", "scene.t_end": "0.5"}
 RECORD = {
-    "shipped scene (h/dx 1.3, p_b 5, t_end 0.5)": ({"output.every": repr(OUTPUT_EVERY)}, False),
+    "earlier settings (h/dx 1.3, p_b 5, t_end 0.5)": ({**EARLIER, "output.every": repr(OUTPUT_EVERY)}, False),
     "case settings with p_b = 5": ({**CASE, "effects.pressure.background": "5.0"}, True),
 }
 
