@@ -2,14 +2,22 @@
 
     NUMBA_NUM_THREADS=1 python3 docs/make_guide_figures.py            # all of them, a few minutes
     NUMBA_NUM_THREADS=1 python3 docs/make_guide_figures.py kernels    # one of them
+    python3 docs/make_guide_figures.py --out DIR shapes neighbours    # elsewhere (the guide test does)
 
 Every figure prints the numbers the guide quotes. Small runs, one thread:
 
+- shapes:        W, W' and the Laplacian of every kernel against q; the lecture's Gaussian beside the normalised one
+- neighbours:    one particle's support, its neighbours and the cells the fast engine searches
+- dam_break:     snapshots of scenes/lecture_2d.toml, the lecture's method (fast engine)
 - kernels:       h/dx and the kernel: lattice sum, density and pressure-gradient errors (reference engine)
 - c0:            the sound speed against the density variation of the dam break (fast engine)
-- dt:            the time step against stability, hydrostatic column at fixed dt (fast engine)
+- dt:            the time step against stability, hydrostatic column at fixed dt, and its particles (fast engine)
 - formulations:  lecture and monaghan hydrostatic columns (fast engine, verification/cases/hydrostatic.py)
 - momentum, energy: the verification cases' own figures (verification/cases/momentum.py, energy.py)
+
+The experiments run on scenes of their own, docs/scenes/*.toml (frozen copies of the shipped column
+and dam break), or on scenes/lecture_2d.toml, so that a change to a shipped physical scene does not
+change the guide's numbers.
 """
 
 from __future__ import annotations
@@ -27,7 +35,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import sph  # noqa: E402
+from sph.driver.animate import frame_strip  # noqa: E402
 from sph.driver.engines import make_engine  # noqa: E402
+from sph.fast.cells import make_grid  # noqa: E402
 from sph.reference import forces  # noqa: E402
 from sph.reference.density import summation_density  # noqa: E402
 from sph.reference.forces import Fields  # noqa: E402
@@ -38,13 +48,105 @@ from sph.verification.case import Context, single_thread  # noqa: E402
 ROOT = Path(__file__).resolve().parent.parent
 IMAGES = ROOT / "docs" / "images"
 SCENES = ROOT / "scenes"
+OWN = ROOT / "docs" / "scenes"  # the guide's own scenes
 
 
-def save(fig, name: str) -> None:
-    path = IMAGES / name
+def save(fig, out: Path, name: str) -> None:
+    path = out / name
     fig.savefig(path, dpi=100)
     plt.close(fig)
-    print(f"  wrote {path.relative_to(ROOT)}")
+    print(f"  wrote {path}")
+
+
+# ---- the kernels' shapes ---------------------------------------------------------------------------
+
+def shapes_figure(out: Path) -> None:
+    """W, dW/dq and the Laplacian of every kernel against q = r/h (2-D, h = 1: W in units of 1/h^2),
+    and the lecture's Gaussian exp(-q^2), as written, beside the normalised exp(-q^2)/pi (slip 2)."""
+    q = np.linspace(0.0, 3.2, 641)
+    fig, axes = plt.subplots(1, 4, figsize=(17, 4.0))
+    for name in KERNELS:
+        k = make_kernel(name, 2, 1.0)
+        axes[0].plot(q, k.W(q), label=name)
+        axes[1].plot(q, k.dWdr(q), label=name)
+        axes[2].plot(q, k.lapW(q), label=name)
+        if name == "gaussian":
+            axes[2].plot(q, k.d2Wdr2(q), "C0--", lw=1, label="gaussian W'' alone (the lecture)")
+        zero = q[1:][np.diff(np.sign(k.lapW(q))) != 0]
+        print(f"  {name:13} W(0) = {k.W(0.0):.4f} / h^2, support {k.support:g} h, lapW changes sign at q = "
+              + ", ".join(f"{z:.3f}" for z in zero[:1]))
+    gauss = make_kernel("gaussian", 2, 1.0)
+    axes[3].plot(q, np.exp(-q**2), "k-", label="lecture: exp(-q^2), integral pi h^2")
+    axes[3].plot(q, gauss.W(q), "C0-", label="normalised: exp(-q^2) / (pi h^2), integral 1")
+    axes[3].axvline(3.0, color="0.5", ls=":", lw=1, label="truncation q_max = 3")
+    titles = ("W(q) h^2", "dW/dr h^3", "Laplacian W'' + W'/r, h^4 (2-D; slip 3)",
+              "the Gaussian: the lecture's and the normalised")
+    for ax, title in zip(axes, titles):
+        ax.axhline(0.0, color="0.6", lw=0.6)
+        ax.set_xlabel("q = r / h")
+        ax.set_title(title, fontsize=10)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    save(fig, out, "guide_kernel_shapes.png")
+    print(f"  the lecture's Gaussian at q = 0 is {1.0:.4f}, the normalised {gauss.W(0.0):.4f} / h^2 (1/pi)")
+
+
+# ---- neighbours and cells --------------------------------------------------------------------------
+
+def neighbours_figure(out: Path) -> None:
+    """scenes/lecture_2d.toml at t = 0: one fluid particle, its support circle and neighbours, and the
+    fast engine's cell grid (fast/cells.py: make_grid, cells of edge >= the support), the 3 x 3 block
+    of cells its neighbour search visits shaded."""
+    scene = sph.load_scene(SCENES / "lecture_2d.toml")
+    state = sph.make_state(scene)
+    support = scene.discretisation.support
+    grid = make_grid(state.x, support, scene.periodic, np.array(scene.domain.lower), np.array(scene.domain.upper))
+    i = int(np.argmin(np.linalg.norm(state.x - [0.2125, 0.1125], axis=1)))
+    r = np.linalg.norm(state.x - state.x[i], axis=1)
+    near = (r < support) & (np.arange(state.n) != i)
+    cell = np.floor((state.x[i] - grid.lower[:2]) / grid.edge[:2]).astype(int)
+    fig, ax = plt.subplots(figsize=(8.5, 6.5))
+    for a, b in ((0, 1), (1, 0)):  # the cell lines of each axis
+        for k in range(int(grid.count[a]) + 1):
+            c = grid.lower[a] + k * grid.edge[a]
+            span = (grid.lower[b], grid.lower[b] + grid.count[b] * grid.edge[b])
+            ax.plot(*((c, c), span)[::1 if a == 0 else -1], color="0.75", lw=0.6)
+    x0, y0 = grid.lower[:2] + (cell - 1) * grid.edge[:2]
+    ax.add_patch(plt.Rectangle((x0, y0), 3 * grid.edge[0], 3 * grid.edge[1], color="C1", alpha=0.15,
+                               label="the 3 x 3 cells searched"))
+    ax.scatter(*state.x[state.is_wall].T, s=6, c="0.55", label="wall particles (dummy)")
+    ax.scatter(*state.x[state.fluid & ~near].T, s=6, c="C0", label="fluid particles")
+    ax.scatter(*state.x[near].T, s=14, c="C3", label=f"neighbours j: r_ij < {support:.4g} m ({near.sum()})")
+    ax.scatter(*state.x[i], s=40, c="k", marker="x", label=f"particle i = {state.id[i]}")
+    ax.add_patch(plt.Circle(state.x[i], support, fill=False, color="C3", lw=1.2))
+    ax.set(aspect="equal", xlim=(-0.12, 1.12), ylim=(-0.12, 0.87), xlabel="x [m]", ylabel="y [m]")
+    ax.set_title(f"lecture_2d: support 3h = {support:.4g} m, cells {grid.edge[0]:.4g} x {grid.edge[1]:.4g} m "
+                 f"({grid.count[0]} x {grid.count[1]})", fontsize=10)
+    ax.legend(fontsize=8, loc="upper right")
+    fig.tight_layout()
+    save(fig, out, "guide_neighbours.png")
+    inside = np.all((state.x >= [x0, y0]) & (state.x < [x0 + 3 * grid.edge[0], y0 + 3 * grid.edge[1]]), axis=1)
+    print(f"  particle {state.id[i]}: {near.sum()} neighbours ({np.sum(near & state.is_wall)} wall); the 3 x 3 "
+          f"cells hold {inside.sum() - 1} other particles of {state.n - 1}; cell edge {grid.edge[0]:.4g} m "
+          f">= support {support:.4g} m")
+
+
+# ---- the dam break, the lecture's method -----------------------------------------------------------
+
+def dam_break_figure(out: Path) -> None:
+    """scenes/lecture_2d.toml run to its end (fast engine); five snapshots drawn as sph animate draws them."""
+    scene = sph.load_scene(SCENES / "lecture_2d.toml")
+    start = time.perf_counter()
+    with tempfile.TemporaryDirectory() as tmp, single_thread():
+        result = sph.simulate(scene, engine="fast", out=tmp, progress=False)
+        frame_strip(result.folder, out / "guide_dam_break.png", (0.0, 0.2, 0.4, 0.6, 1.0))
+    print(f"  wrote {out / 'guide_dam_break.png'}")
+    d = result.diagnostics
+    front = [float(s.x[~s.is_wall, 0].max()) for s in result.snapshots]
+    print(f"  {result.steps} steps, {time.perf_counter() - start:.0f} s; front x = "
+          + ", ".join(f"{x:.3f}" for x in front[::4]) + " m at t = "
+          + ", ".join(f"{t:.2f}" for t in d["t"][::4]) + f" s; max compression {d['rho_max'].max() / 1000 - 1:.4f}")
 
 
 # ---- h/dx and the kernel ---------------------------------------------------------------------------
@@ -63,7 +165,7 @@ def _periodic_lattice(n_side: int, jitter: float, kernel: str, h_over_dx: float,
     return scene, sph.make_state(scene)
 
 
-def kernels_figure() -> None:
+def kernels_figure(out: Path) -> None:
     """Three errors against h/dx for each kernel, on a 32 x 32 periodic lattice (reference engine):
     (a) the density of the regular lattice with m = rho0 dx^2 ('volume' masses): S0 - 1;
     (b) the density of the lattice jittered by 0.2 dx, rest_density masses: rms of rho/rho0 - 1;
@@ -112,7 +214,7 @@ def kernels_figure() -> None:
     fig.suptitle(f"Kernel width and kernel, {n_side} x {n_side} periodic lattice, reference engine "
                  "(dotted: the scenes' h/dx = 1.3)", fontsize=10)
     fig.tight_layout()
-    save(fig, "guide_kernels.png")
+    save(fig, out, "guide_kernels.png")
     for kernel in KERNELS:
         r = results[kernel]
         for hdx in (1.0, 1.3, 2.0):
@@ -125,7 +227,7 @@ def kernels_figure() -> None:
 
 # ---- c0 and the density variation ------------------------------------------------------------------
 
-def c0_figure() -> None:
+def c0_figure(out: Path) -> None:
     """The shipped dam break (dx = 0.0625 m) to t = 1 s with c0 = 2.5, 5, 10 and 20 U: the largest compression max rho/rho0 - 1 of the fluid, before the surge reaches the
     far wall (x = 4 m) and over the whole run (the impact), against (U/c0)^2 (Bernoulli: p ~ rho U^2)
     and U/c0 (an impact: p ~ rho c0 U), U = sqrt(2 g 2a) = 6.26 m/s the largest free-fall speed."""
@@ -135,7 +237,7 @@ def c0_figure() -> None:
     rows = []
     for factor in (2.5, 5.0, 10.0, 20.0):
         c0 = round(factor * U, 2)
-        scene = sph.load_scene(SCENES / "dam_break_2d.toml", {
+        scene = sph.load_scene(OWN / "dam_break_2d.toml", {
             "effects.pressure.c0": repr(c0), "scene.t_end": repr(t_end), "output.every": "0.01"})
         start = time.perf_counter()
         with single_thread():
@@ -169,7 +271,7 @@ def c0_figure() -> None:
     right.legend(fontsize=8)
     right.grid(alpha=0.3, which="both")
     fig.tight_layout()
-    save(fig, "guide_c0.png")
+    save(fig, out, "guide_c0.png")
     for c0, before, peak, first, hit, vmax, steps, wall in rows:
         print(f"  c0 {c0:7.4g} m/s: max compression before the impact {before:.4f} ((U/c0)^2 = {(U / c0) ** 2:.4f}), "
               f"over the run {peak:.4f} (U/c0 = {U / c0:.3f}), t = 0: {first:.4f}; far wall reached at "
@@ -178,16 +280,17 @@ def c0_figure() -> None:
 
 # ---- dt and stability ------------------------------------------------------------------------------
 
-def dt_figure() -> None:
+def dt_figure(out: Path) -> None:
     """The hydrostatic column at dx = 0.05 m (200 fluid particles) with a fixed dt = f x 0.25 h / c0
     (the acoustic bound of sph/core/timestep.py at |v| = 0), symplectic Euler, to t = 0.5 s: max |v| over
     the fluid, in units of sqrt(g H), until the run blows up (the watchdog: non-finite, |v| > c0, or rho > 2 rho0)."""
     factors = (0.5, 1.0, 2.0, 4.0, 6.0, 7.0, 8.0, 12.0, 16.0)
     t_end = 0.5
+    pictures = {}
     fig, (left, right) = plt.subplots(1, 2, figsize=(12, 4.3))
     rows = []
     for f in factors:
-        scene = sph.load_scene(SCENES / "hydrostatic_2d.toml", {"discretisation.dx": "0.05"})
+        scene = sph.load_scene(OWN / "column_2d.toml", {"discretisation.dx": "0.05"})
         bound = 0.25 * scene.discretisation.h / scene.c0
         dt = f * bound
         state = sph.make_state(scene)
@@ -196,6 +299,7 @@ def dt_figure() -> None:
         t, speed, blown = [0.0], [0.0], None
         with single_thread():
             for n in range(1, int(round(t_end / dt)) + 1):
+                last = state.copy()
                 engine.step(state, dt)
                 v = float(np.sqrt(np.max(np.einsum("ij,ij->i", state.v[state.fluid], state.v[state.fluid]))))
                 if n % max(1, int(round(0.0025 / dt))) == 0 or not np.isfinite(v) or v > 10 * scene.c0:
@@ -204,6 +308,8 @@ def dt_figure() -> None:
                 if not np.isfinite(v) or v > 10 * scene.c0:
                     blown = state.t
                     break
+        if f in PICTURED:  # the particles at the end, or at the last step whose state was still finite
+            pictures[f] = (state if blown is None else last, blown, scene)
         left.semilogy(t[1:], np.maximum(speed[1:], 1e-6), label=f"dt = {f:g} x bound")
         rows.append((f, dt, blown, float(np.nanmax(speed)), state.step))
     left.set_xlabel("t [s]")
@@ -223,15 +329,39 @@ def dt_figure() -> None:
     right.set_title("stability against the time step (dotted: the bound)", fontsize=10)
     right.grid(alpha=0.3, which="both")
     fig.tight_layout()
-    save(fig, "guide_dt.png")
+    save(fig, out, "guide_dt.png")
+    dt_particles_figure(out, pictures)
     for f, dt, blown, peak, steps in rows:
         print(f"  dt = {f:g} x bound = {dt:.3g} s: largest max|v|/sqrt(gH) {peak:.3g} over {steps} steps"
               + (f", blew up at t = {blown:.4f} s" if blown is not None else ", stable to t = 0.5 s"))
 
 
+PICTURED = (1.0, 7.0, 8.0)  # the dt factors whose particles are drawn
+
+
+def dt_particles_figure(out: Path, pictures: dict) -> None:
+    """The column's particles at 1, 7 and 8 times the dt bound, coloured by |v|: at t = 0.5 s where the
+    run is stable, and at the last step before the watchdog's limit where it blows up."""
+    fig, axes = plt.subplots(1, len(PICTURED), figsize=(4.2 * len(PICTURED), 5.2), sharey=True)
+    for ax, f in zip(axes, PICTURED):
+        state, blown, scene = pictures[f]
+        speed = np.linalg.norm(state.v, axis=1)
+        wall = state.is_wall
+        ax.scatter(*state.x[wall].T, s=5, c="0.6")
+        dots = ax.scatter(*state.x[~wall].T, s=9, c=speed[~wall], cmap="viridis",
+                          norm=matplotlib.colors.LogNorm(1e-3, max(10.0, float(speed[~wall].max()))))
+        when = f"t = {state.t:.4f} s, step {state.step}" + (", the last before it blew up" if blown else "")
+        ax.set_title(f"dt = {f:g} x bound\n{when}", fontsize=10)
+        ax.set(aspect="equal", xlim=(-0.25, 0.75), ylim=(-0.25, 1.45), xlabel="x [m]")
+        print(f"  dt = {f:g} x bound: {when}; max |v| {speed[~wall].max():.3g} m/s")
+    axes[0].set_ylabel("y [m]")
+    fig.colorbar(dots, ax=list(axes), label="|v| [m/s]", shrink=0.8)
+    save(fig, out, "guide_dt_particles.png")
+
+
 # ---- the two formulations --------------------------------------------------------------------------
 
-def formulations_figure() -> None:
+def formulations_figure(out: Path) -> None:
     """The shipped 2-D hydrostatic column (Adami walls, 1 s) in both formulations: binned pressure
     against height, averaged over the second half, with rho0 g (H - y) and twice it
     (verification/cases/hydrostatic.py: settle and analyse)."""
@@ -241,7 +371,7 @@ def formulations_figure() -> None:
     for formulation, marker in (("monaghan", "o"), ("lecture", "s")):
         start = time.perf_counter()
         with single_thread():
-            scene, result = settle("hydrostatic_2d.toml", "adami", 1.0, formulation=formulation)
+            scene, result = settle(OWN / "column_2d.toml", "adami", 1.0, formulation=formulation)
         p = analyse(f"2d_adami_{formulation}", scene, result)
         ax.plot(p.pressure / 1e3, p.height, marker, ms=4, label=f"{formulation}: fit p_floor = "
                 f"{p.fit_ratio:.3f} rho0 g H")
@@ -258,10 +388,10 @@ def formulations_figure() -> None:
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    save(fig, "guide_formulations.png")
+    save(fig, out, "guide_formulations.png")
 
 
-def case_figure(case: str, profile: str, name: str) -> None:
+def case_figure(out: Path, case: str, profile: str, name: str) -> None:
     """Run a verification case and keep its figure (and print its checks)."""
     import importlib
 
@@ -269,32 +399,40 @@ def case_figure(case: str, profile: str, name: str) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         ctx = Context(profile=profile, figures=Path(tmp), engine="fast")
         outcome = module.run(ctx)
-        shutil.copyfile(Path(tmp) / outcome.figures[0], IMAGES / name)
-    print(f"  wrote docs/images/{name} ({case} case, {profile} profile)")
+        shutil.copyfile(Path(tmp) / outcome.figures[0], out / name)
+    print(f"  wrote {out / name} ({case} case, {profile} profile)")
     for c in outcome.checks:
         print(f"  {'pass' if c.passed else 'FAIL'} {c.metric} = {c.value:.4g} (bound {c.sense} {c.bound:.4g}) {c.note}")
     print(outcome.notes)
 
 
 FIGURES = {
+    "shapes": shapes_figure,
+    "neighbours": neighbours_figure,
+    "dam_break": dam_break_figure,
     "kernels": kernels_figure,
     "c0": c0_figure,
     "dt": dt_figure,
     "formulations": formulations_figure,
-    "momentum": lambda: case_figure("momentum", "default", "guide_momentum.png"),
-    "energy": lambda: case_figure("energy", "default", "guide_energy.png"),
+    "momentum": lambda out: case_figure(out, "momentum", "default", "guide_momentum.png"),
+    "energy": lambda out: case_figure(out, "energy", "default", "guide_energy.png"),
 }
 
 
-def main(names: list[str]) -> None:
-    unknown = [n for n in names if n not in FIGURES]
+def main(argv: list[str]) -> None:
+    out = IMAGES
+    if argv[:1] == ["--out"]:
+        if len(argv) < 2:
+            sys.exit("--out needs a folder")
+        out, argv = Path(argv[1]), argv[2:]
+    unknown = [n for n in argv if n not in FIGURES]
     if unknown:
         sys.exit(f"unknown figure {unknown[0]!r}; figures: {', '.join(FIGURES)}")
-    IMAGES.mkdir(parents=True, exist_ok=True)
-    for name in names or list(FIGURES):
+    out.mkdir(parents=True, exist_ok=True)
+    for name in argv or list(FIGURES):
         start = time.perf_counter()
         print(f"{name}:")
-        FIGURES[name]()
+        FIGURES[name](out)
         print(f"  ({time.perf_counter() - start:.0f} s)")
 
 

@@ -10,7 +10,10 @@ from __future__ import annotations
 import contextlib
 import importlib
 import io
+import os
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -75,14 +78,63 @@ def test_every_cited_function_exists():
             obj = getattr(obj, part)
 
 
+def pictures() -> list[str]:
+    """The file names of the guide's pictures."""
+    return [Path(p).name for p in re.findall(r"!\[[^\]]*\]\(([^)]+)\)", GUIDE.read_text())]
+
+
 def test_every_picture_exists_and_is_made_by_the_script():
-    text = GUIDE.read_text()
-    pictures = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", text)
-    assert pictures
+    assert len(pictures()) >= 10
     script = (ROOT / "docs" / "make_guide_figures.py").read_text()
-    for picture in pictures:
-        assert (GUIDE.parent / picture).is_file(), picture
-        assert Path(picture).name in script, f"{picture} is not made by docs/make_guide_figures.py"
+    for picture in pictures():
+        assert (GUIDE.parent / "images" / picture).is_file(), picture
+        assert picture in script, f"{picture} is not made by docs/make_guide_figures.py"
+
+
+def make_figures(out: Path, *names: str) -> str:
+    """Run docs/make_guide_figures.py into ``out`` as a user would; its printed figures."""
+    done = subprocess.run([sys.executable, str(ROOT / "docs" / "make_guide_figures.py"), "--out", str(out), *names],
+                          cwd=ROOT, capture_output=True, text=True, env={**os.environ, "NUMBA_NUM_THREADS": "1"},
+                          timeout=3000)
+    assert done.returncode == 0, done.stderr[-3000:]
+    return done.stdout
+
+
+def test_the_quick_pictures_are_remade_with_the_numbers_the_guide_quotes(tmp_path):
+    """The pictures of the lecture's method (kernel shapes, neighbours and cells, the dam break, the
+    particles at 1, 7 and 8 times the dt bound) are remade by the script; the numbers the guide's text
+    quotes from its output are in it."""
+    printed = make_figures(tmp_path, "shapes", "neighbours", "dam_break", "dt")
+    for picture in ("guide_kernel_shapes.png", "guide_neighbours.png", "guide_dam_break.png", "guide_dt.png",
+                    "guide_dt_particles.png"):
+        assert (tmp_path / picture).stat().st_size > 10_000, picture
+    text = GUIDE.read_text()
+    for quoted, shown in (("particle 164: 32 neighbours", "Particle 164 has 32 neighbours"),
+                          ("hold 101 other particles of 823", "the 3 x 3 cells hold 101 other particles out of\n823"),
+                          ("front x = 0.238, 0.566, 0.999", "(x = 0.999 m"),
+                          ("dt = 8 x bound: t = 0.0607 s, step 14", "(step 14, t = 0.061 s)"),
+                          ("lapW changes sign at q = 0.800", "0.89, 0.80, 0.69")):
+        assert quoted in printed, quoted
+        assert shown in text, shown
+
+
+@pytest.mark.slow
+def test_every_picture_is_remade_by_the_script(tmp_path):
+    make_figures(tmp_path)
+    for picture in pictures():
+        assert (tmp_path / picture).stat().st_size > 10_000, picture
+
+
+def test_the_guides_own_scenes_are_valid_and_not_shipped():
+    """docs/scenes/ holds the guide's frozen copies; they load, and scenes/ (the shipped ones) has none."""
+    import sph
+
+    own = sorted((ROOT / "docs" / "scenes").glob("*.toml"))
+    assert [p.name for p in own] == ["column_2d.toml", "dam_break_2d.toml"]
+    for path in own:
+        scene = sph.load_scene(path)
+        assert scene.scene.name.startswith("guide_")
+    assert not any(p.read_text().startswith("# A copy") for p in (ROOT / "scenes").glob("*.toml"))
 
 
 def slug(heading: str) -> str:

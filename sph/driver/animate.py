@@ -286,6 +286,29 @@ def colour_bar(fig: Any, movie: Movie, **where: Any) -> Any:
     return fig.colorbar(mappable, label=FIELDS[movie.field], **where)
 
 
+def frame_strip(run_dir: str | Path, out: str | Path, times: tuple[float, ...], field: str = "p",
+                dpi: int = 90) -> Path:
+    """The frames nearest ``times`` [s] of a run, side by side in one PNG with one colour bar (for
+    pages, where a GIF does not print); drawn by draw_frame with the animation's colour limits."""
+    movie = load_movie(run_dir, field=field)
+    frames = [movie.frame(p) for p in movie.paths]
+    plt = pyplot()
+    fig, axes = plt.subplots(1, len(times), figsize=(3.1 * len(times) + 0.9, 3.2), sharey=True,
+                             layout="constrained", squeeze=False)
+    for ax, t in zip(axes[0], times):
+        draw_frame(ax, movie, min(frames, key=lambda f: abs(f.t - t)))
+        if ax is not axes[0][0]:
+            ax.set_ylabel("")
+    colour_bar(fig, movie, ax=list(axes[0]), shrink=0.9, pad=0.01)
+    out = Path(out)
+    try:
+        with atomic_path(out) as tmp:
+            fig.savefig(tmp, dpi=dpi, format="png")
+    finally:
+        plt.close(fig)
+    return out
+
+
 def check_out(out: Path) -> None:
     """A .gif or .mp4 name, and for .mp4 an ffmpeg matplotlib can run; SceneError otherwise."""
     if out.suffix.lower() not in WRITERS:
