@@ -144,7 +144,9 @@ def lecture_choices(scene: Scene) -> tuple[list[str], list[str]]:
                 ": fixed particles that take part in the sums like fluid, docs/guide.md)" if walls.model == "dummy"
                 else f"; {NO_COUNTERPART})")),
             (False, "pressure clamped at 0 (clamp_negative: the lecture's Tait law leaves p < 0, a tension "
-                    "at free surfaces)" if clamped else "")):
+                    "at free surfaces)" if clamped else ""),
+            (False, "periodic axes " + ", ".join("xyz"[a] for a, on in enumerate(scene.periodic) if on)
+             + " (the lecture's domain is unbounded)" if any(scene.periodic) else "")):
         if text:
             (ours if lecture else others).append(text)
     return ours, others
@@ -570,7 +572,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                                    "then print the next step for one particle: neighbours, density, pressure, "
                                    "each force term, the velocity and position update, the interpolated velocity "
                                    "(lecture section 14.3, steps 1-6; docs/guide.md).")
-    p.add_argument("scene", help="a scene file (TOML), e.g. scenes/hydrostatic_2d.toml")
+    p.add_argument("scene", help="a scene file (TOML), e.g. scenes/lecture_2d.toml")
     p.add_argument("--particles", type=options.whole(1, 10**6), default=DEFAULT_PARTICLES, metavar="N",
                    help=f"about N fluid particles, by a coarser (or finer) dx (default {DEFAULT_PARTICLES})")
     p.add_argument("--step", type=options.whole(0, 10**6), default=0, metavar="K",

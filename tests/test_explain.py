@@ -16,6 +16,7 @@ from sph.core.registry import INTEGRATORS
 from sph.core.schema import SceneError
 from sph.explain import add_parser, explain, render, shrink
 from sph.reference import integrate
+from sph.verification.cases.crosscheck import QUICK  # the largest scenes at a coarser dx
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENES = sorted((ROOT / "scenes").glob("*.toml"))
@@ -32,7 +33,8 @@ def run_cli(*argv: str) -> int:
 
 @pytest.mark.parametrize("path", SCENES, ids=[p.stem for p in SCENES])
 def test_explain_prints_every_step_on_every_shipped_scene(path, capsys):
-    assert run_cli(str(path), "--particles", "40", "--step", "1") == 0
+    coarser = [f"--set={key}={value}" for key, value in QUICK.get(path.stem, {}).items()]
+    assert run_cli(str(path), "--particles", "40", "--step", "1", *coarser) == 0
     out = capsys.readouterr().out
     for heading in STEPS:
         assert heading in out
@@ -43,7 +45,7 @@ def test_explain_prints_every_step_on_every_shipped_scene(path, capsys):
 @pytest.mark.parametrize("path", SCENES, ids=[p.stem for p in SCENES])
 def test_the_printed_terms_sum_to_the_engine_acceleration(path):
     """Particle 0 is a fluid particle in a corner of its block: next to walls where the scene has them."""
-    e = explain(path, particles=40, step=2, particle=0)
+    e = explain(path, particles=40, step=2, particle=0, overrides=QUICK.get(path.stem))
     assert e.passed, e.checks
     scale = max(np.abs(e.a_engine).max(), 1e-300)
     pieces = [value for parts in e.terms.values() for value in parts.values()]

@@ -19,6 +19,7 @@ from sph.core import registry
 from sph.core.protocol import RunDiverged
 from sph.driver.engines import make_engine
 from sph.fast.cells import cell_of, counting_sort, make_grid, n_pieces, neighbour_range
+from sph.verification.cases.crosscheck import QUICK
 from sph.verification.crosscheck import RTOL_EVALUATION, RTOL_POSITIONS, crosscheck
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -27,8 +28,9 @@ SCENES = sorted((ROOT / "scenes").glob("*.toml"))
 
 @pytest.mark.parametrize("path", SCENES, ids=lambda p: p.stem)
 def test_crosscheck_on_every_shipped_scene(path):
-    """One evaluation to rtol 1e-10 and 50 steps to 1e-8 in positions (the issue's bounds)."""
-    result = crosscheck(sph.load_scene(path))
+    """One evaluation to rtol 1e-10 and 50 steps to 1e-8 in positions (the issue's bounds); the largest
+    scenes at the quick profile's coarser dx (verification/cases/crosscheck.py: QUICK)."""
+    result = crosscheck(sph.load_scene(path, QUICK.get(path.stem)))
     assert max(result.rho, result.p, result.a) <= RTOL_EVALUATION, result.as_dict()
     assert result.positions <= RTOL_POSITIONS, result.as_dict()
 

@@ -16,7 +16,8 @@ WHAT = ("On every shipped scene, and on two variants that run the lecture formul
         "agrees to rtol 1e-10 (absolute tolerance 1e-10 times the field's magnitude, or its physical "
         "scale rho0, k, k/(rho0 h) where the field is zero up to round-off); after 50 steps of each engine "
         "the positions, matched by particle id, agree to 1e-8 of the domain size. The engines share no "
-        "physics code, so this is an independent check of both.")
+        "physics code, so this is an independent check of both. The quick profile takes lecture_3d at "
+        "dx = 0.05 m (0.4 m deep, periodic), the others at their own dx.")
 
 
 # The shipped physical scenes use the monaghan formulation; these variants put the lecture's own
@@ -31,10 +32,20 @@ VARIANTS = {
 }
 
 
-def _cases():
-    """(name, scene) for every shipped scene and every variant (a shipped scene with keys replaced)."""
+# The quick profile cross-checks these shipped scenes at a coarser dx: the reference engine is O(N^2),
+# and the engines' agreement does not depend on the resolution. lecture_3d's periodic depth must hold
+# two kernel supports, so it is made 0.4 m deep at dx = 0.05 (3 150 particles instead of 6 592).
+QUICK = {
+    "lecture_3d": {"discretisation.dx": "0.05", "domain.upper": "[1.25, 1.0, 0.4]",
+                   "fluid.block[0].upper": "[0.25, 0.5, 0.4]", "walls.container.upper": "[1.0, 0.75, 0.4]"},
+}
+
+
+def _cases(quick: bool = False):
+    """(name, scene) for every shipped scene (in the quick profile, QUICK's at a coarser dx) and every
+    variant (a shipped scene with keys replaced)."""
     for path in sorted(SCENES.glob("*.toml")):
-        yield path.stem, sph.load_scene(path)
+        yield path.stem, sph.load_scene(path, QUICK.get(path.stem) if quick else None)
     for name, (file, changes) in VARIANTS.items():
         table = read_toml(SCENES / file, "scene file")
         for key, value in changes.items():
@@ -48,7 +59,7 @@ def _cases():
 
 def run(ctx: Context) -> Outcome:
     checks, rows, metrics = [], [], {}
-    for name, scene in _cases():
+    for name, scene in _cases(ctx.quick):
         r = crosscheck(scene)
         worst = max(r.rho, r.p, r.a)
         checks.append(Check(f"{name}_evaluation", worst, RTOL_EVALUATION, note="max over rho, p, a"))
