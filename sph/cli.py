@@ -109,7 +109,7 @@ def parser() -> argparse.ArgumentParser:
 
     ver = sub.add_parser("verify", help="run the verification cases and write one report")
     level = ver.add_mutually_exclusive_group()
-    level.add_argument("--quick", action="store_true", help="small versions of every case (CI, under 3 min)")
+    level.add_argument("--quick", action="store_true", help="small versions of every case (CI, about 4 min)")
     level.add_argument("--full", action="store_true", help="the heaviest versions (and the studies)")
     ver.add_argument("--case", action="append", metavar="NAME", help="run only this case (repeatable)")
     ver.add_argument("--update-baselines", action="store_true",

@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 from scene_files import TINY, write_scene
 
+import sph.core.scene
 import sph.driver.output
 import sph.driver.run
 from sph.cli import main
@@ -261,6 +262,39 @@ def test_watchdog_bounds_one_particle_at_a_time() -> None:
     rho[k] = s.fluid.rho0
     assert check_state(s, state, rho) is None
 
+
+
+def test_a_fluid_particle_behind_closed_walls_stops_the_run() -> None:
+    """Beyond the outer wall layer of a closed container is a failure (the particle went through the
+    walls), named by particle; inside the walls' layers, or anywhere once the tank is open, is not."""
+    from sph.core.state import make_state, wall_layers
+    from sph.driver.watchdog import check_state
+
+    closed = parse_scene({**json.loads(json.dumps(BREAK)), "walls": {"container": {
+        "lower": [0.0, 0.0], "upper": [1.0, 1.0]}}})
+    state = make_state(closed)
+    k = 5
+    outer = closed.walls.container.upper[0] + wall_layers(closed) * closed.discretisation.dx
+    state.x[k, 0] = outer - 0.01                         # among the wall layers: penetration, not a leak
+    assert check_state(closed, state, None) is None
+    state.x[k, 0] = outer + 0.01
+    failure = check_state(closed, state, None)
+    assert failure is not None and failure.particle == state.id[k] and "through the container's walls" in failure.problem
+    open_top = scene()
+    assert open_top.walls.container.open == ("+y",)
+    assert check_state(open_top, state, None) is None   # it may have spilled over the rim
+
+
+@pytest.mark.slow
+def test_a_dam_break_through_its_dummy_walls_is_stopped_not_finished() -> None:
+    """The 3-D lecture dam break in a closed box at 5 particles across ran to its end with particles
+    metres outside the tank; now it stops at the impact and says the walls let them through."""
+    root = Path(__file__).resolve().parent.parent
+    changes = {"discretisation.dx": "0.05", "time.dt": "4e-4", "domain.lower": "[-0.25, -0.25, -0.25]",
+               "domain.upper": "[1.25, 1.0, 0.45]", "domain.periodic": "[false, false, false]",
+               "scene.t_end": "0.6", "output.formats": '["npz"]'}
+    with pytest.raises(RunDiverged, match=r"through the container's walls.*Likely cause: the walls let it through"):
+        simulate(sph.core.scene.load_scene(root / "scenes" / "lecture_3d.toml", changes), engine="fast")
 
 def test_a_signal_without_a_run_folder_stops_cleanly(monkeypatch) -> None:
     interrupt_at(monkeypatch, 10)

@@ -5,6 +5,10 @@ A state far outside that is no longer physics, so the run stops at once and says
 than writing garbage:
 
 - non-finite positions or velocities;
+- a fluid particle outside a closed container's walls (beyond their outer layer, on an axis that is
+  not periodic): it can only have got there through them (found when a 3-D dam break with dummy walls
+  at 5 particles across ran to its end with particles metres outside the tank). Fluid that leaves an
+  open tank or a scene without a container is free to go;
 - max |v| > SPEED_LIMIT c0 (Mach 1, ten times the design Mach number: the EOS no longer keeps the
   density near rho0, and at 10 c0, the first choice, a dam break at 12 times its stable dt ran on
   at Mach 2.8 for 100 steps without tripping it);
@@ -26,7 +30,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from sph.core.scene import Scene
-from sph.core.state import State
+from sph.core.state import State, wall_layers
 from sph.core.timestep import stable_dt
 
 SPEED_LIMIT = 1.0      # in units of c0
@@ -85,6 +89,9 @@ def check_state(scene: Scene, state: State, rho: np.ndarray | None) -> Failure |
         speed2 = squared_speeds(v)
         bad = ~(np.isfinite(speed2) & np.all(np.isfinite(state.x), axis=1))
         return _failure(state, bad, int(np.flatnonzero(bad)[0]), "non-finite positions or velocities")
+    leaked = _through_walls(scene, state)
+    if leaked is not None:
+        return leaked
     if scene.c0 > 0 and math.sqrt(state.dim) * v_inf > limit:
         speed2 = squared_speeds(v)
         v_max = math.sqrt(float(np.max(speed2, where=fluid, initial=0.0)))
@@ -100,6 +107,27 @@ def check_state(scene: Scene, state: State, rho: np.ndarray | None) -> Failure |
                             int(np.argmax(np.where(np.isnan(ratio), np.inf, ratio))),
                             f"max rho/rho0 = {rho_max / rho0:.4g} exceeds {DENSITY_LIMIT:g}")
     return None
+
+
+def _through_walls(scene: Scene, state: State) -> Failure | None:
+    """A fluid particle beyond the outer wall layer of a closed container (no open face) on a
+    non-periodic axis, if any: two reductions per axis."""
+    box = scene.walls.container if scene.walls is not None else None
+    if box is None or box.open:
+        return None
+    thick = wall_layers(scene) * scene.discretisation.dx
+    lower, upper = np.array(box.lower) - thick, np.array(box.upper) + thick
+    fluid = state.fluid[:, None]
+    low = np.min(state.x, axis=0, where=fluid, initial=math.inf)
+    high = np.max(state.x, axis=0, where=fluid, initial=-math.inf)
+    closed = ~np.array(scene.periodic)
+    if not np.any(closed & ((low < lower) | (high > upper))):
+        return None
+    out = state.fluid & np.any(closed & ((state.x < lower) | (state.x > upper)), axis=1)
+    worst = int(np.flatnonzero(out)[0])
+    a = int(np.flatnonzero(closed & ((state.x[worst] < lower) | (state.x[worst] > upper)))[0])
+    return _failure(state, out, worst, f"a fluid particle went through the container's walls: {'xyz'[a]} = "
+                    f"{state.x[worst, a]:.4g} m, outside the walls' outer layer at [{lower[a]:.4g}, {upper[a]:.4g}] m")
 
 
 def _failure(state: State, bad: np.ndarray, worst: int, problem: str) -> Failure:
@@ -137,6 +165,9 @@ def likely_cause(scene: Scene, good: State, failure: Failure, dt: float) -> str:
         if gap < 0.5 * scene.discretisation.dx:
             return (f"particle penetration: fluid particle {failure.particle} was {gap / scene.discretisation.dx:.2g} "
                     f"dx from a wall particle; use more wall layers, the adami wall model or a larger c0")
+    if failure.problem.startswith("a fluid particle went through the container's walls"):
+        return ("the walls let it through: a fast particle slipped between the wall particles (more particles "
+                "across the flow, a larger c0, or walls.model = \"adami\" hold it)")
     crowded = crowding(scene, good)
     if crowded:
         return crowded
