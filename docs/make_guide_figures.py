@@ -283,7 +283,8 @@ def c0_figure(out: Path) -> None:
 def dt_figure(out: Path) -> None:
     """The hydrostatic column at dx = 0.05 m (200 fluid particles) with a fixed dt = f x 0.25 h / c0
     (the acoustic bound of sph/core/timestep.py at |v| = 0), symplectic Euler, to t = 0.5 s: max |v| over
-    the fluid, in units of sqrt(g H), until the run blows up (the watchdog: non-finite, |v| > c0, or rho > 2 rho0)."""
+    the fluid, in units of sqrt(g H), until the run blows up (non-finite, or |v| > 10 c0: this script's own
+    criterion, looser than the run watchdog's |v| > c0, so that the blow-up itself is seen)."""
     factors = (0.5, 1.0, 2.0, 4.0, 6.0, 7.0, 8.0, 12.0, 16.0)
     t_end = 0.5
     pictures = {}

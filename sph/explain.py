@@ -125,26 +125,34 @@ NO_COUNTERPART = "no lecture counterpart"
 
 def lecture_choices(scene: Scene) -> tuple[list[str], list[str]]:
     """(the scene's choices that are the lecture's, the others with what the lecture has instead)."""
-    disc, visc, walls = scene.discretisation, scene.effects.viscosity, scene.walls
-    clamped = scene.effects.pressure is not None and scene.effects.pressure.clamp_negative
+    disc, visc, walls, pressure = scene.discretisation, scene.effects.viscosity, scene.walls, scene.effects.pressure
+    clamped = pressure is not None and pressure.clamp_negative
+    grid = scene.output.grid
     ours, others = [], []
     for lecture, text in (
             (disc.kernel == "gaussian", f"kernel {disc.kernel}" + ("" if disc.kernel == "gaussian" else
                                                                    " (the lecture's is the Gaussian)")),
             (disc.formulation == "lecture", f"formulation {disc.formulation}" + (
-                "" if disc.formulation == "lecture" else " (the lecture's form is printed beside its terms)")),
+                "" if disc.formulation == "lecture" else " (the lecture's form is printed beside its terms)"
+                if pressure is not None else "")),
             (visc is None or visc.model == "laplacian" and disc.formulation == "lecture",
              "" if visc is None else f"viscosity {visc.model}" + (
                  "" if visc.model == "laplacian" and disc.formulation == "lecture" else
                  f" ({NO_COUNTERPART}: a numerical viscosity)" if visc.model == "artificial" else
                  " (the lecture's mu/2 Laplacian form is printed beside it)")),
             (scene.time.integrator == "symplectic_euler", f"integrator {scene.time.integrator}" + (
-                "" if scene.time.integrator == "symplectic_euler" else f" ({NO_COUNTERPART})")),
+                "" if scene.time.integrator == "symplectic_euler" else " (the lecture's is symplectic_euler)")),
             (False, "" if walls is None else f"walls {walls.model} (the lecture names no walls" + (
                 ": fixed particles that take part in the sums like fluid, docs/guide.md)" if walls.model == "dummy"
                 else f"; {NO_COUNTERPART})")),
             (False, "pressure clamped at 0 (clamp_negative: the lecture's Tait law leaves p < 0, a tension "
                     "at free surfaces)" if clamped else ""),
+            (False, f"Tait exponent gamma = {pressure.gamma:g} (the lecture's is 7)"
+             if pressure is not None and pressure.gamma != 7 else ""),
+            (False, f"background pressure {pressure.background:g} Pa (the lecture's Tait law has none)"
+             if pressure is not None and pressure.background else ""),
+            (False, "output grid Shepard-normalised (output.grid.shepard; the lecture's step 6 is the plain sum)"
+             if grid is not None and grid.shepard else ""),
             (False, "periodic axes " + ", ".join("xyz"[a] for a, on in enumerate(scene.periodic) if on)
              + " (the lecture's domain is unbounded)" if any(scene.periodic) else "")):
         if text:
@@ -175,10 +183,14 @@ def _why_zero(scene: Scene, name: str) -> str:
     """Why every pair of a term can be zero at a particle (printed when they all are)."""
     visc = scene.effects.viscosity
     if name == "viscosity" and visc.model == "artificial":
+        if not visc.alpha:
+            return "alpha = 0"
         return "the artificial viscosity acts only on approaching pairs (v_ij . x_ij < 0), and none approaches"
+    if name == "viscosity" and visc.model == "laplacian" and scene.discretisation.formulation == "lecture":
+        return "the lecture's form needs v_j V_j to differ from v_i V_i, and here they are equal"
     if name == "viscosity":
         return "a viscous force needs a velocity difference, and i moves as its neighbours do"
-    return "the pair forces cancel"
+    return "p_i and every p_j are 0 (clamped, or the fluid at its rest density)"
 
 
 @dataclass
@@ -324,9 +336,10 @@ def _lecture_value(scene: Scene, term: Term, pairs: Pairs, fields: Fields, i: in
 
 def _depth(scene: Scene, state: State, i: int) -> float | None:
     """How far particle i lies below the top of the fluid along gravity [m]: the highest fluid
-    particle plus dx/2 (where its lattice cell ends); None without gravity."""
+    particle plus dx/2 (where its lattice cell ends); None without gravity, or where gravity has a
+    part along a periodic axis (a body force driving a flow, as in Poiseuille: no column to stand)."""
     g = scene.effects.gravity
-    if g is None or not np.any(g.g):
+    if g is None or not np.any(g.g) or any(p and c for p, c in zip(scene.periodic, g.g)):
         return None
     up = -np.asarray(g.g, float) / np.linalg.norm(g.g)
     height = state.x[state.fluid] @ up
@@ -495,9 +508,12 @@ def render(e: Explanation) -> str:
         if e.depth is not None:
             g = float(np.linalg.norm(s.effects.gravity.g))
             still = fluid.rho0 * g * e.depth
-            add(f"  at rest it would be rho0 |g| (H - y_i) = {fluid.rho0:g} x {g:g} x {e.depth:.6g} = {still:.6g} Pa "
-                f"(H - y_i: depth below the top of the fluid + dx/2)"
+            add(f"  a column of that depth at rest: rho0 |g| (H - y_i) = {fluid.rho0:g} x {g:g} x {e.depth:.6g} = "
+                f"{still:.6g} Pa (H: the highest fluid particle + dx/2, along -g)"
                 + (f"; p_i is {e.p_engine / still:.4g} of it" if still > 0 else ""))
+            if disc.formulation == "lecture":
+                add("  (the lecture formulation's averaged pressure force is half the gradient's, so its column "
+                    "stands at about twice this: docs/guide.md, the averaging)")
     add("")
 
     add("Step 3  forces, as accelerations a_i = f_i / rho_i [m/s^2] (slip 1: the lecture's f_i are force "

@@ -230,3 +230,20 @@ def test_the_sph_command_maps_bad_input_to_status_2(capsys, monkeypatch):
     assert cli.main(["explain", "scenes/hydrostatic_2d.toml", "--particle", "100000"]) == 2
     assert "no such particle" in capsys.readouterr().err
     assert cli.main(["explain", "scenes/hydrostatic_2d.toml", "--particles", "30"]) == 0
+
+
+def test_every_departure_from_the_lecture_is_named():
+    from sph.core.scene import load_scene
+    from sph.explain import lecture_choices
+
+    scene = load_scene(ROOT / "scenes" / "lecture_2d.toml", {
+        "effects.pressure.gamma": "1.0", "effects.pressure.background": "5.0", "output.grid.shepard": "true",
+        "time.integrator": '"leapfrog"'})
+    ours, others = lecture_choices(scene)
+    assert ours == ["kernel gaussian", "formulation lecture", "viscosity laplacian"]
+    text = ", ".join(others)
+    for fragment in ("integrator leapfrog (the lecture's is symplectic_euler)", "gamma = 1 (the lecture's is 7)",
+                     "background pressure 5 Pa", "Shepard-normalised", "walls dummy", "clamped at 0"):
+        assert fragment in text, text
+    shipped = lecture_choices(load_scene(ROOT / "scenes" / "lecture_2d.toml"))[1]
+    assert [item.split(" (")[0] for item in shipped] == ["walls dummy", "pressure clamped at 0"]  # as shipped
