@@ -124,49 +124,60 @@ NO_COUNTERPART = "no lecture counterpart"
 
 
 def lecture_choices(scene: Scene) -> tuple[list[str], list[str]]:
-    """(the scene's choices that are the lecture's, the others with what the lecture has instead)."""
-    disc, visc, walls, pressure = scene.discretisation, scene.effects.viscosity, scene.walls, scene.effects.pressure
-    clamped = pressure is not None and pressure.clamp_negative
-    grid = scene.output.grid
+    """(the scene's choices that are the lecture's, the others with what the lecture has instead).
+
+    The force terms are judged by lecture_counterpart, so that the header and the terms agree."""
+    disc, effects, walls, grid = scene.discretisation, scene.effects, scene.walls, scene.output.grid
+    pressure = effects.pressure
     ours, others = [], []
-    for lecture, text in (
-            (disc.kernel == "gaussian", f"kernel {disc.kernel}" + ("" if disc.kernel == "gaussian" else
-                                                                   " (the lecture's is the Gaussian)")),
-            (disc.formulation == "lecture", f"formulation {disc.formulation}" + (
-                "" if disc.formulation == "lecture" else " (the lecture's form is printed beside its terms)"
-                if pressure is not None else "")),
-            (visc is None or visc.model == "laplacian" and disc.formulation == "lecture",
-             "" if visc is None else f"viscosity {visc.model}" + (
-                 "" if visc.model == "laplacian" and disc.formulation == "lecture" else
-                 f" ({NO_COUNTERPART}: a numerical viscosity)" if visc.model == "artificial" else
-                 " (the lecture's mu/2 Laplacian form is printed beside it)")),
-            (scene.time.integrator == "symplectic_euler", f"integrator {scene.time.integrator}" + (
-                "" if scene.time.integrator == "symplectic_euler" else " (the lecture's is symplectic_euler)")),
-            (False, "" if walls is None else f"walls {walls.model} (the lecture names no walls" + (
-                ": fixed particles that take part in the sums like fluid, docs/guide.md)" if walls.model == "dummy"
-                else f"; {NO_COUNTERPART})")),
-            (False, "pressure clamped at 0 (clamp_negative: the lecture's Tait law leaves p < 0, a tension "
-                    "at free surfaces)" if clamped else ""),
-            (False, f"Tait exponent gamma = {pressure.gamma:g} (the lecture's is 7)"
-             if pressure is not None and pressure.gamma != 7 else ""),
-            (False, f"background pressure {pressure.background:g} Pa (the lecture's Tait law has none)"
-             if pressure is not None and pressure.background else ""),
-            (False, "output grid Shepard-normalised (output.grid.shepard; the lecture's step 6 is the plain sum)"
-             if grid is not None and grid.shepard else ""),
-            (False, "periodic axes " + ", ".join("xyz"[a] for a, on in enumerate(scene.periodic) if on)
-             + " (the lecture's domain is unbounded)" if any(scene.periodic) else "")):
-        if text:
-            (ours if lecture else others).append(text)
+    if disc.kernel == "gaussian":
+        ours.append("kernel gaussian")
+    else:
+        others.append(f"kernel {disc.kernel} (the lecture's is the Gaussian)")
+    if disc.formulation == "lecture":
+        ours.append("formulation lecture")
+    else:
+        others.append(f"formulation {disc.formulation}"
+                      + (" (the lecture's form is printed beside its terms)" if pressure is not None else ""))
+    if effects.viscosity is not None:
+        function, note = lecture_counterpart(scene, "viscosity")
+        name = f"viscosity {effects.viscosity.model}"
+        if function is None and note.startswith(THE_LECTURES):
+            ours.append(name)
+        else:
+            others.append(name + (" (the lecture's mu/2 Laplacian form is printed beside it)" if function
+                                  else f" ({NO_COUNTERPART}: a numerical viscosity)"))
+    if scene.time.integrator == "symplectic_euler":
+        ours.append("integrator symplectic_euler")
+    else:
+        others.append(f"integrator {scene.time.integrator} (the lecture's is symplectic_euler)")
+    if walls is not None:
+        others.append(f"walls {walls.model} (the lecture names no walls"
+                      + (": fixed particles that take part in the sums like fluid, docs/guide.md)"
+                         if walls.model == "dummy" else f"; {NO_COUNTERPART})"))
+    if pressure is not None and pressure.clamp_negative:
+        others.append("pressure clamped at 0 (clamp_negative: the lecture's Tait law leaves p < 0, a tension "
+                      "at free surfaces)")
+    if pressure is not None and pressure.gamma != 7:
+        others.append(f"Tait exponent gamma = {pressure.gamma:g} (the lecture's is 7)")
+    if pressure is not None and pressure.background:
+        others.append(f"background pressure {pressure.background:g} Pa (the lecture's Tait law has none)")
+    if grid is not None and grid.shepard:
+        others.append("output grid Shepard-normalised (output.grid.shepard; the lecture's step 6 is the plain sum)")
+    if any(scene.periodic):
+        others.append("periodic axes " + ", ".join("xyz"[a] for a, on in enumerate(scene.periodic) if on)
+                      + " (the lecture's domain is unbounded)")
     return ours, others
 
 
-def lecture_counterpart(scene: Scene, term: Term) -> tuple[partial | None, str]:
-    """The lecture's own form of a force term, as a reference/forces.py function to evaluate on the
-    same particles, or None with the reason (the term is the lecture's, or it has no counterpart)."""
+def lecture_counterpart(scene: Scene, term: str) -> tuple[partial | None, str]:
+    """The lecture's own form of a force term (by its effect's name), as a reference/forces.py function
+    to evaluate on the same particles, or None with the reason (the term is the lecture's, or it has no
+    counterpart)."""
     disc, visc = scene.discretisation, scene.effects.viscosity
-    if term.name == "gravity":
+    if term == "gravity":
         return None, f"{THE_LECTURES} term"
-    if term.name == "pressure":
+    if term == "pressure":
         if disc.formulation == "lecture":
             return None, f"{THE_LECTURES} term"
         return partial(forces.pressure_lecture), f"{THE_LECTURES} averaged form on the same particles"
@@ -330,7 +341,7 @@ def _traced_step(engine: ReferenceEngine, state: State, dt: float, pid: int):
 
 def _lecture_value(scene: Scene, term: Term, pairs: Pairs, fields: Fields, i: int) -> tuple[np.ndarray | None, str]:
     """The lecture's form of ``term`` at particle i on the same pairs and fields, and what it is."""
-    function, note = lecture_counterpart(scene, term)
+    function, note = lecture_counterpart(scene, term.name)
     return (None if function is None else function(pairs, fields)[i]), note
 
 

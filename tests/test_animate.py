@@ -237,3 +237,13 @@ def test_the_python_api_refuses_bad_options(run2d: Path) -> None:
         anim.animate(run2d, every=0, progress=False)
     with pytest.raises(SceneError, match="--fps"):
         anim.animate(run2d, fps=0.0, progress=False)
+
+
+def test_the_snapshot_layout_is_what_a_run_writes():
+    """animate reads snapshots through SNAPSHOT_LAYOUT, declared beside Snapshot.arrays, their writer."""
+    from sph.driver.result import SNAPSHOT_LAYOUT, Snapshot
+
+    n = 3
+    snap = Snapshot(t=0.0, step=0, id=np.arange(n), x=np.zeros((n, 2)), v=np.zeros((n, 2)), m=np.ones(n),
+                    rho=np.ones(n), p=np.zeros(n), is_wall=np.zeros(n, bool))
+    assert set(snap.arrays()) == set(SNAPSHOT_LAYOUT)

@@ -23,13 +23,14 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from sph.core.files import Array, InputError, read_json, read_npz
+from sph.core.files import InputError, read_json, read_npz
 from sph.core.scene import Scene
 from sph.core.schema import SceneError, build, did_you_mean
 from sph.driver import options
 from sph.driver.checkpoint import SCENE
 from sph.driver.output import atomic_path
 from sph.driver.plotting import pyplot
+from sph.driver.result import SNAPSHOT_LAYOUT
 
 AXES = "xyz"
 # field -> colour bar label with its unit; the velocity components are signed
@@ -37,10 +38,6 @@ FIELDS = {"p": "p [Pa]", "rho": "rho [kg/m^3]", "speed": "|v| [m/s]", "vx": "v_x
           "vz": "v_z [m/s]"}
 SIGNED = ("vx", "vy", "vz")
 WRITERS = (".gif", ".mp4")
-# every array sph run writes (Snapshot.arrays), so that damage anywhere in the file is found
-SNAPSHOT = {"t": Array("real", ()), "step": Array("int", ()), "id": Array("int", ("N",)),
-            "x": Array("real", ("N", "d")), "v": Array("real", ("N", "d")), "m": Array("real", ("N",)),
-            "rho": Array("real", ("N",)), "p": Array("real", ("N",)), "is_wall": Array("bool", ("N",))}
 SNAPSHOT_NAME = re.compile(r"\d+\.npz")  # NNNNN.npz; not diverged.npz (the failed state has no p)
 LIMIT_SAMPLE = 100_000  # fluid values per frame that enter the colour limits (a regular subsample)
 PERCENTILES = (1.0, 99.0)
@@ -101,7 +98,7 @@ class Movie:
 
     def frame(self, path: Path) -> Frame:
         """One snapshot read through the checked reader and cut down to the view."""
-        a = read_npz(path, "snapshot", SNAPSHOT, sizes={"d": self.scene.dim}, extra="*")
+        a = read_npz(path, "snapshot", SNAPSHOT_LAYOUT, sizes={"d": self.scene.dim}, extra="*")
         index, xy = self.view.select(a["x"])
         return Frame(t=float(a["t"]), xy=xy, values=field_values(a, self.field)[index],
                      is_wall=a["is_wall"][index])
@@ -230,7 +227,7 @@ def load_movie(run_dir: str | Path, field: str = "p", every: int = 1, slice_at: 
                          f"snapshots give {', '.join(fields)}")
     paths = snapshot_paths(folder)[::every]
     movie = Movie(folder, scene, field, View(axes=(0, 1)), paths)
-    first = read_npz(paths[0], "snapshot", SNAPSHOT, sizes={"d": scene.dim}, extra="*")
+    first = read_npz(paths[0], "snapshot", SNAPSHOT_LAYOUT, sizes={"d": scene.dim}, extra="*")
     movie.view = view = choose_view(scene, first, slice_at, project)
     sample = []
     for path in paths:

@@ -67,7 +67,6 @@ workers = whole(1)
 steps = whole(1)
 
 
-
 def add_overrides(parser: argparse.ArgumentParser, note: str = "") -> None:
     """``--set KEY=VALUE`` and ``--unset KEY``, the scene overrides of every command that reads a scene."""
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",

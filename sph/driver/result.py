@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sph.core.files import Array
 from sph.core.scene import Scene
 from sph.core.state import State
 from sph.driver.watchdog import Failure
@@ -26,8 +27,15 @@ class Snapshot:
     is_wall: np.ndarray
 
     def arrays(self) -> dict[str, np.ndarray]:
+        """What snapshots/NNNNN.npz holds (its layout for the checked reader: SNAPSHOT_LAYOUT)."""
         return {"t": np.array(self.t), "step": np.array(self.step), "id": self.id, "x": self.x,
                 "v": self.v, "m": self.m, "rho": self.rho, "p": self.p, "is_wall": self.is_wall}
+
+
+# Snapshot.arrays as sph.core.files.read_npz checks them, for whoever reads a run folder back
+SNAPSHOT_LAYOUT = {"t": Array("real", ()), "step": Array("int", ()), "id": Array("int", ("N",)),
+                   "x": Array("real", ("N", "d")), "v": Array("real", ("N", "d")), "m": Array("real", ("N",)),
+                   "rho": Array("real", ("N",)), "p": Array("real", ("N",)), "is_wall": Array("bool", ("N",))}
 
 
 @dataclass

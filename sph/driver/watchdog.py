@@ -38,6 +38,7 @@ DENSITY_LIMIT = 2.0    # max rho / rho0 over the fluid
 DT_COLLAPSE = 1e-4     # auto dt against the first step
 MACH_WEAK = 0.1        # the design Mach number of weak compressibility
 CROWDED = 0.1          # fluid particles closer than this many dx are stacked, not flowing
+LEAKED = "a fluid particle went through the container's walls"  # the problem, as likely_cause knows it
 
 
 @dataclass
@@ -126,8 +127,8 @@ def _through_walls(scene: Scene, state: State) -> Failure | None:
     out = state.fluid & np.any(closed & ((state.x < lower) | (state.x > upper)), axis=1)
     worst = int(np.flatnonzero(out)[0])
     a = int(np.flatnonzero(closed & ((state.x[worst] < lower) | (state.x[worst] > upper)))[0])
-    return _failure(state, out, worst, f"a fluid particle went through the container's walls: {'xyz'[a]} = "
-                    f"{state.x[worst, a]:.4g} m, outside the walls' outer layer at [{lower[a]:.4g}, {upper[a]:.4g}] m")
+    return _failure(state, out, worst, f"{LEAKED}: {'xyz'[a]} = {state.x[worst, a]:.4g} m, outside the walls' "
+                    f"outer layer at [{lower[a]:.4g}, {upper[a]:.4g}] m")
 
 
 def _failure(state: State, bad: np.ndarray, worst: int, problem: str) -> Failure:
@@ -165,7 +166,7 @@ def likely_cause(scene: Scene, good: State, failure: Failure, dt: float) -> str:
         if gap < 0.5 * scene.discretisation.dx:
             return (f"particle penetration: fluid particle {failure.particle} was {gap / scene.discretisation.dx:.2g} "
                     f"dx from a wall particle; use more wall layers, the adami wall model or a larger c0")
-    if failure.problem.startswith("a fluid particle went through the container's walls"):
+    if failure.problem.startswith(LEAKED):
         return ("the walls let it through: a fast particle slipped between the wall particles (more particles "
                 "across the flow, a larger c0, or walls.model = \"adami\" hold it)")
     crowded = crowding(scene, good)
