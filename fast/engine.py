@@ -19,6 +19,7 @@ from sph.core.scene import Scene
 from sph.core.state import State, ball_count, state_bytes
 from sph.fast.cells import cell_of, counting_sort, make_grid
 from sph.fast.flags import flags_for, params_for
+from sph.fast.forces import gravity_ramp, velocity_damping_rate
 from sph.fast.integrate import INTEGRATORS
 from sph.fast.neighbours import build_list, max_displacement2, pair_distances2
 from sph.fast.passes import compile_passes
@@ -61,11 +62,15 @@ class FastEngine:
         self.support = scene.discretisation.support
         gravity = scene.effects.gravity
         self.g = _pad3(gravity.g if gravity else ())
+        start = scene.effects.damped_start
+        self.ramp = start.duration if start is not None and start.model == "gravity_ramp" else None
+        self.damping = start if start is not None and start.model == "velocity" else None
         self.lower = np.array(scene.domain.lower, dtype=float)
         self.upper = np.array(scene.domain.upper, dtype=float)
         self.box = _pad3(np.where(scene.periodic, self.upper - self.lower, 0.0))
         self.integrator = INTEGRATORS[scene.time.integrator]
         self.skin = SKIN * self.support
+        self._no_correction = np.zeros((1, 9))  # the forces' L argument without kernel correction
         self._cache: dict | None = None
         self.rebuilds = 0
         self.last_rho: np.ndarray | None = None  # density of the latest acceleration, in state order
@@ -89,13 +94,7 @@ class FastEngine:
         cells = np.empty(state.n, dtype=np.int64)
         cell_of(state.x, grid.lower, grid.edge, grid.count, cells)
         order, start = counting_sort(cells, grid.cells)
-        state.x = _permute(state.x, order)
-        state.v = _permute(state.v, order)
-        state.m = state.m[order]
-        state.is_wall = state.is_wall[order]
-        state.id = state.id[order]
-        if state.a is not None:
-            state.a = _permute(state.a, order)
+        state.permuted(order, _permute)
         return cells[order], start, grid
 
     def _build(self, state: State) -> tuple[np.ndarray, np.ndarray]:
@@ -128,8 +127,7 @@ class FastEngine:
         if "list_x" not in data:
             self._cache = None
             return
-        work = replace(state, x=data["list_x"].copy(), v=state.v.copy(), m=state.m.copy(),
-                       is_wall=state.is_wall.copy(), id=state.id.copy(), a=None)
+        work = replace(state.copy(), x=data["list_x"].copy(), a=None)
         offsets, neighbours = self._build(work)
         if not np.array_equal(work.id, state.id):
             raise ValueError("checkpoint: the neighbour list does not match the particle order")
@@ -137,49 +135,81 @@ class FastEngine:
                        "offsets": offsets, "neighbours": neighbours}
 
     # -- steps 1-3 ------------------------------------------------------------------------------
-    def _rates(self, state: State, offsets, neighbours):
-        """rho, p and a of the (cell-sorted) state over the neighbour list."""
-        passes, params = self.passes, self.params
+    def _rates(self, state: State, offsets, neighbours, with_rate: bool = False):
+        """rho, p, a and (with_rate and continuity density) d rho/dt of the (cell-sorted) state over
+        the neighbour list."""
+        passes, params, flags = self.passes, self.params, self.flags
         n, dim = state.x.shape
-        rho = np.empty(n)
-        passes.density(state.x, state.m, offsets, neighbours, self.box, params, rho)
+        g = gravity_ramp(state.t, self.ramp) * self.g
+        if flags.continuity:
+            rho = state.rho.copy()
+        else:
+            rho = np.empty(n)
+            passes.density(state.x, state.m, offsets, neighbours, self.box, params, rho)
         p = np.zeros(n)
-        if self.flags.pressure:
+        if flags.pressure:
             passes.pressure(rho, params, p)
         v = state.v
-        if self.flags.adami:
+        if flags.adami:
             v = state.v.copy()
-            passes.walls(state.x, state.v, rho, p, state.is_wall, offsets, neighbours, self.box, self.g,
-                         params, v)
+            passes.walls(state.x, state.v, rho, p, state.is_wall, offsets, neighbours, self.box, g, params, v)
         V, p_over_rho2 = np.empty(n), np.empty(n)
         passes.per_particle(state.m, rho, p, V, p_over_rho2)
+        drho = self._density_rate(state, offsets, neighbours, rho, V, g) if with_rate and flags.continuity else None
         a = np.empty((n, dim))
+        L = self._no_correction
+        if flags.correction:
+            L = np.empty((n, 9))
+            passes.correction(state.x, V, state.is_wall, offsets, neighbours, self.box, params, L)
+        if flags.damping:
+            params = params._replace(zeta=velocity_damping_rate(state.t, self.damping.rate, self.damping.duration))
         passes.forces(state.x, v, state.m, rho, p, V, p_over_rho2, state.is_wall, offsets, neighbours,
-                      self.box, self.g, params, a)
-        return rho, p, a
+                      self.box, g, params, L, a)
+        return rho, p, a, drho
+
+    def _density_rate(self, state: State, offsets, neighbours, rho, V, g) -> np.ndarray:
+        drho = np.empty(state.n)
+        self.passes.continuity(state.x, state.v, state.m, rho, V, state.is_wall, offsets, neighbours, self.box,
+                               g, self.params, drho)
+        return drho
 
     def acceleration(self, state: State) -> np.ndarray:
         """Steps 1-3; may sort the state into cell order first (the caller re-reads its arrays)."""
-        rho, _, a = self._rates(state, *self._neighbours(state))
+        rho, _, a, _ = self._rates(state, *self._neighbours(state))
         self.last_rho = rho  # for the run driver's watchdog
         return a
+
+    def density_rate(self, state: State) -> np.ndarray:
+        """d rho/dt of the continuity equation at the state as it is (the integrators call it with the
+        updated velocity); may sort the state first, like ``acceleration``."""
+        offsets, neighbours = self._neighbours(state)
+        return self._density_rate(state, offsets, neighbours, state.rho, state.m / state.rho,
+                                  gravity_ramp(state.t, self.ramp) * self.g)
 
     def evaluate(self, state: State) -> Evaluation:
         """Steps 1-3 at the state, returned in the state's own particle order. The state is unchanged."""
         work = state.copy()
         offsets, neighbours = self._build(work)
-        rho, p, a = self._rates(work, offsets, neighbours)
+        rho, p, a, drho = self._rates(work, offsets, neighbours, with_rate=True)
         by_id = np.argsort(state.id)
         back = by_id[np.searchsorted(state.id[by_id], work.id)]  # where each sorted particle sits in state
         out = Evaluation(rho=np.empty(state.n), p=np.empty(state.n), a=np.empty_like(state.x),
                          pairs=int(np.count_nonzero(pair_distances2(work.x, offsets, neighbours, self.box,
                                                                     self.scene.dim) < self.support**2)))
         out.rho[back], out.p[back], out.a[back] = rho, p, a
+        fill = np.empty(state.n)  # sum_j m_j W_ij / rho0, self included: the density pass
+        self.passes.density(work.x, work.m, offsets, neighbours, self.box, self.params, fill)
+        out.fill = np.empty(state.n)
+        out.fill[back] = fill / self.scene.fluid.rho0
+        if drho is not None:
+            out.drho = np.empty(state.n)
+            out.drho[back] = drho
         return out
 
     # -- steps 4-5 ------------------------------------------------------------------------------
     def step(self, state: State, dt: float) -> None:
-        self.integrator(state, dt, self.acceleration, self.lower, self.box)
+        self.integrator(state, dt, self.acceleration, self.density_rate if self.flags.continuity else None,
+                        self.lower, self.box)
         state.t += dt
         state.step += 1
 
@@ -188,7 +218,7 @@ class FastEngine:
         """Velocity, density and pressure at ``points`` from the fluid particles (cell list)."""
         work = state.copy()
         cells, start, grid = self._sort(work, self.support)
-        rho, p, _ = self._rates(work, *build_list(work.x, cells, start, grid, self.support, state.dim,
+        rho, p, _, _ = self._rates(work, *build_list(work.x, cells, start, grid, self.support, state.dim,
                                                   self.flags.periodic))
         dim = state.dim
         V = np.where(work.is_wall, 0.0, work.m / rho)

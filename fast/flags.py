@@ -23,6 +23,9 @@ FASTMATH = {"contract", "arcp", "nsz", "nnan", "ninf"}
 NO_VISCOSITY = 0
 VISCOSITY_CODES = {None: NO_VISCOSITY, **{name: code for code, name in enumerate(registry.VISCOSITY_MODELS, 1)}}
 LAPLACIAN, MORRIS, ARTIFICIAL = (VISCOSITY_CODES[name] for name in ("laplacian", "morris", "artificial"))
+# Density diffusion models likewise; 0 = none.
+DIFFUSION_CODES = {None: 0, **{name: code for code, name in enumerate(registry.DIFFUSION_MODELS, 1)}}
+MOLTENI, FOURTAKAS = (DIFFUSION_CODES[name] for name in ("molteni", "fourtakas"))
 
 
 class Flags(NamedTuple):
@@ -36,6 +39,10 @@ class Flags(NamedTuple):
     viscosity: int
     adami: bool
     clamp: bool
+    continuity: bool   # density by the continuity equation (else summation)
+    diffusion: int     # density diffusion model code (0: none)
+    damping: bool      # the damped start's velocity damping
+    correction: bool   # kernel gradient correction of the pressure term
 
 
 class Params(NamedTuple):
@@ -50,18 +57,25 @@ class Params(NamedTuple):
     k: float
     gamma: float
     background: float
+    delta: float       # density diffusion coefficient
+    zeta: float = 0.0  # the velocity damping rate at this evaluation (set per evaluation) [1/s]
 
 
 def flags_for(scene: Scene) -> Flags:
     """The compile-time choices of a scene."""
     effects, pressure, viscosity = scene.effects, scene.effects.pressure, scene.effects.viscosity
+    diffusion = effects.density_diffusion
     periodic = tuple(bool(p) for p in scene.periodic) + (False,) * (3 - scene.dim)
     return Flags(kernel=CODES[scene.discretisation.kernel], dim=scene.dim, periodic=periodic,
                  lecture=scene.discretisation.formulation == "lecture", pressure=pressure is not None,
                  gravity=effects.gravity is not None,
                  viscosity=VISCOSITY_CODES[viscosity.model if viscosity else None],
                  adami=scene.walls is not None and scene.walls.model == "adami",
-                 clamp=bool(pressure and pressure.clamp_negative))
+                 clamp=bool(pressure and pressure.clamp_negative),
+                 continuity=scene.discretisation.density == "continuity",
+                 diffusion=DIFFUSION_CODES[diffusion.model if diffusion else None],
+                 damping=effects.damped_start is not None and effects.damped_start.model == "velocity",
+                 correction=effects.kernel_correction is not None and pressure is not None)
 
 
 def params_for(scene: Scene) -> Params:
@@ -73,4 +87,5 @@ def params_for(scene: Scene) -> Params:
                   alpha=float(viscosity.alpha or 0.0) if viscosity else 0.0,
                   c0=float(scene.c0), rho0=float(scene.fluid.rho0), k=float(scene.k),
                   gamma=float(pressure.gamma) if pressure else 7.0,
-                  background=float(pressure.background) if pressure else 0.0)
+                  background=float(pressure.background) if pressure else 0.0,
+                  delta=float(scene.effects.density_diffusion.delta) if scene.effects.density_diffusion else 0.0)

@@ -19,8 +19,28 @@ import numba
 from numba import prange
 
 from sph.fast.flags import ARTIFICIAL, FASTMATH, LAPLACIAN, MORRIS, Flags
-from sph.fast.geometry import separation
+from sph.fast.geometry import components, separation
 from sph.fast.kernels import shape
+
+
+def gravity_ramp(t: float, duration: float | None) -> float:
+    """The damped start's factor on g, once per evaluation (not per particle):
+    (1 + sin(pi (t/T - 1/2)))/2 for t < T, then 1 (Adami, Hu & Adams 2012, section 4.1)."""
+    if duration is None or t >= duration:
+        return 1.0
+    return 0.5 * (1.0 + math.sin(math.pi * (t / duration - 0.5)))
+
+
+def velocity_damping_rate(t: float, rate: float, duration: float) -> float:
+    """zeta(t) = rate (1 + cos(pi t/T))/2 for t < T, then 0: the damped start's velocity model, whose
+    term a_i = -zeta v_i the force loop adds (``velocity_damping``)."""
+    return 0.5 * rate * (1.0 + math.cos(math.pi * t / duration)) if t < duration else 0.0
+
+
+@numba.njit(cache=True, inline="always")
+def velocity_damping(zeta, v_i):
+    """a_i = -zeta(t) v_i, the damped start's velocity model (docs/physics.md, remedies)."""
+    return -zeta * v_i[0], -zeta * v_i[1], -zeta * v_i[2]
 
 
 @numba.njit(cache=True, inline="always")
@@ -94,11 +114,13 @@ def compile_forces(flags: Flags) -> Callable:
     KERNEL, DIM = flags.kernel, flags.dim
     PX, PY, PZ = flags.periodic
     LECTURE, PRESSURE, GRAVITY, VISCOSITY = flags.lecture, flags.pressure, flags.gravity, flags.viscosity
+    DAMPING, CORRECTION = flags.damping, flags.correction
 
     @numba.njit(cache=True, parallel=True, fastmath=FASTMATH)
-    def forces(x, v, m, rho, p, V, p_over_rho2, is_wall, offsets, neighbours, box, g, params, a):
+    def forces(x, v, m, rho, p, V, p_over_rho2, is_wall, offsets, neighbours, box, g, params, L, a):
         """a_i = gravity + pressure term + viscosity term for every fluid particle i, 0 for walls
-        (``v`` holds the velocities the wall model gives the wall particles)."""
+        (``v`` holds the velocities the wall model gives the wall particles; ``L`` the kernel
+        correction matrices, used with CORRECTION only: the pressure term along L_i x_ij)."""
         h, norm, support2 = params.h, params.norm, params.support2
         mu, alpha, c0 = params.mu, params.alpha, params.c0
         grad_norm = norm / (h * h)  # W'/r = C_d / h^(d+2) * (w'/q)
@@ -113,7 +135,7 @@ def compile_forces(flags: Flags) -> Callable:
                 continue
             rho_i = rho[i]
             V_i = V[i]
-            v_i = (v[i, 0], v[i, 1] if DIM > 1 else 0.0, v[i, 2] if DIM > 2 else 0.0)
+            v_i = components(v, i, DIM)
             for t in range(offsets[i], offsets[i + 1]):
                 j = neighbours[t]
                 d0, d1, d2, r2 = separation(x, i, j, box, DIM, PX, PY, PZ)
@@ -122,15 +144,21 @@ def compile_forces(flags: Flags) -> Callable:
                 w, dw_q, d2w = shape(math.sqrt(r2) / h, KERNEL, DIM)
                 dW_r = dw_q * grad_norm  # W'(r)/r
                 rho_j = rho[j]
-                v_j = (v[j, 0], v[j, 1] if DIM > 1 else 0.0, v[j, 2] if DIM > 2 else 0.0)
+                v_j = components(v, j, DIM)
                 v_ij = (v_i[0] - v_j[0], v_i[1] - v_j[1], v_i[2] - v_j[2])
                 coef = 0.0  # a_i += coef x_ij: the terms along gradW_ij
                 along_v = (0.0, 0.0, 0.0)  # a_i += along_v: the terms along the velocities
                 if PRESSURE:
                     if LECTURE:
-                        coef += pressure_lecture(p[i], V_i, p[j], V[j], rho_i, dW_r)
+                        c_p = pressure_lecture(p[i], V_i, p[j], V[j], rho_i, dW_r)
                     else:
-                        coef += pressure_monaghan(m[j], p_over_rho2[i], p_over_rho2[j], dW_r)
+                        c_p = pressure_monaghan(m[j], p_over_rho2[i], p_over_rho2[j], dW_r)
+                    if CORRECTION:  # gradW_ij -> L_i gradW_ij: a_i += c_p L_i x_ij
+                        a0 += c_p * (L[i, 0] * d0 + L[i, 1] * d1 + L[i, 2] * d2)
+                        a1 += c_p * (L[i, 3] * d0 + L[i, 4] * d1 + L[i, 5] * d2)
+                        a2 += c_p * (L[i, 6] * d0 + L[i, 7] * d1 + L[i, 8] * d2)
+                    else:
+                        coef += c_p
                 if VISCOSITY == LAPLACIAN:
                     lapW = (d2w + (DIM - 1) * dw_q) * grad_norm  # W'' + (d-1) W'/r
                     if LECTURE:
@@ -154,6 +182,11 @@ def compile_forces(flags: Flags) -> Callable:
                 a0 += g0
                 a1 += g1
                 a2 += g2
+            if DAMPING:
+                z0, z1, z2 = velocity_damping(params.zeta, v_i)
+                a0 += z0
+                a1 += z1
+                a2 += z2
             a[i, 0] = a0
             if DIM > 1:
                 a[i, 1] = a1

@@ -28,3 +28,9 @@ def separation(x, i, j, box, dim, px, py, pz):
     if dim > 2:
         d2 = minimum_image(x[i, 2] - x[j, 2], box[2], pz)
     return d0, d1, d2, d0 * d0 + d1 * d1 + d2 * d2
+
+
+@numba.njit(cache=True, inline="always")
+def components(u, i, dim):
+    """Row i of an (N, dim) array as three components, zeros beyond dim (the loops' 3-vectors)."""
+    return u[i, 0], u[i, 1] if dim > 1 else 0.0, u[i, 2] if dim > 2 else 0.0

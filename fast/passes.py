@@ -1,5 +1,6 @@
 """The fast engine's passes for one set of flags, composed once per ``Flags`` value: density
-(lecture step 1), EOS (step 2), Adami walls, per-particle volumes, forces (step 3) and the step-6
+(lecture step 1), EOS (step 2), Adami walls, per-particle volumes, the continuity equation (with
+continuity density), the kernel correction matrices, forces (step 3) and the step-6
 interpolation, as gather loops parallel over particles (no atomics).
 
 Every flag is a closure constant of the loops, so Numba/LLVM remove the branches of effects the
@@ -12,6 +13,8 @@ from __future__ import annotations
 from functools import lru_cache
 from typing import Callable, NamedTuple
 
+from sph.fast.continuity import compile_continuity
+from sph.fast.correction import compile_correction
 from sph.fast.density import compile_density
 from sph.fast.eos import compile_pressure
 from sph.fast.flags import Flags
@@ -26,7 +29,9 @@ class Passes(NamedTuple):
     pressure: Callable      # (rho, params, p)
     walls: Callable         # Adami: (x, v, rho, p, is_wall, offsets, neighbours, box, g, params, v_eff)
     per_particle: Callable  # (m, rho, p, V, p_over_rho2)
-    forces: Callable        # (x, v, m, rho, p, V, p_over_rho2, is_wall, offsets, neighbours, box, g, params, a)
+    continuity: Callable    # (x, v, m, rho, V, is_wall, offsets, neighbours, box, g, params, drho)
+    correction: Callable    # (x, V, is_wall, offsets, neighbours, box, params, L)
+    forces: Callable        # (x, v, m, rho, p, V, p_over_rho2, is_wall, offsets, neighbours, box, g, params, L, a)
     interpolate: Callable   # (points, x, V, values, cell_lower, edge, count, start, periodic, box, params, out, shepard)
 
 
@@ -34,5 +39,6 @@ class Passes(NamedTuple):
 def compile_passes(flags: Flags) -> Passes:
     """The specialised loops for one set of flags."""
     return Passes(density=compile_density(flags), pressure=compile_pressure(flags), walls=compile_walls(flags),
-                  per_particle=per_particle, forces=compile_forces(flags),
+                  per_particle=per_particle, continuity=compile_continuity(flags),
+                  correction=compile_correction(flags), forces=compile_forces(flags),
                   interpolate=compile_interpolate(flags))

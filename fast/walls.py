@@ -12,7 +12,7 @@ from numba import prange
 
 from sph.fast.eos import tait_density
 from sph.fast.flags import Flags
-from sph.fast.geometry import separation
+from sph.fast.geometry import components, separation
 from sph.fast.kernels import shape
 
 
@@ -55,7 +55,7 @@ def compile_walls(flags: Flags) -> Callable:
                 d0, d1, d2, r2 = separation(x, i, j, box, DIM, PX, PY, PZ)
                 if r2 < support2:
                     w = shape(math.sqrt(r2) / h, KERNEL, DIM)[0] * norm
-                    v_f = (v[j, 0], v[j, 1] if DIM > 1 else 0.0, v[j, 2] if DIM > 2 else 0.0)
+                    v_f = components(v, j, DIM)
                     p_term, s0, s1, s2 = adami_walls(p[j], rho[j], v_f, (d0, d1, d2), g, w)
                     weight += w
                     p_sum += p_term

@@ -19,7 +19,8 @@ from sph.core.protocol import Evaluation
 from sph.core.scene import Scene, Viscosity
 from sph.core.state import State, ball_count, state_bytes
 from sph.reference import forces
-from sph.reference.density import summation_density
+from sph.reference.correction import correction_matrices, corrected_pairs
+from sph.reference.density import continuity_rate, diffusion_fourtakas, diffusion_molteni, summation_density
 from sph.reference.eos import tait_pressure
 from sph.reference.forces import Fields
 from sph.reference.integrate import INTEGRATORS
@@ -45,13 +46,15 @@ class Term:
     pairwise: bool = True
 
 
-def pressure_term(formulation: str) -> Term:
-    """The pressure term of the scene's formulation (sph.core.registry.FORMULATIONS)."""
+def pressure_term(formulation: str, corrected: bool = False) -> Term:
+    """The pressure term of the scene's formulation (sph.core.registry.FORMULATIONS); with kernel
+    correction its gradW_ij is L_i gradW_ij (ReferenceEngine.accelerations)."""
+    grad = "L_i gradW_ij (kernel correction, Bonet & Lok 1999)" if corrected else "gradW_ij"
     if formulation == "lecture":
-        return Term("pressure", "f_i = -sum_j 1/2 (p_i V_i + p_j V_j) gradW_ij (lecture step 3); a_i = f_i / rho_i.",
+        return Term("pressure", f"f_i = -sum_j 1/2 (p_i V_i + p_j V_j) {grad} (lecture step 3); a_i = f_i / rho_i.",
                     partial(forces.pressure_lecture))
     if formulation == "monaghan":
-        return Term("pressure", "a_i = -sum_j m_j (p_i/rho_i^2 + p_j/rho_j^2) gradW_ij (Monaghan 1992, eq. 3.3).",
+        return Term("pressure", f"a_i = -sum_j m_j (p_i/rho_i^2 + p_j/rho_j^2) {grad} (Monaghan 1992, eq. 3.3).",
                     partial(forces.pressure_monaghan))
     raise ValueError(f"the reference engine has no pressure term for the formulation {formulation!r}; "
                      f"registered: {', '.join(registry.FORMULATIONS)}")
@@ -84,14 +87,22 @@ def viscosity_term(viscosity: Viscosity, formulation: str, c0: float, h: float) 
 def force_terms(scene: Scene) -> list[Term]:
     """The scene's force terms, in the order of lecture step 3 (gravity, pressure, viscosity)."""
     effects, disc = scene.effects, scene.discretisation
+    start = effects.damped_start
     terms = []
     if effects.gravity is not None:
-        terms.append(Term("gravity", "f_i = rho_i g, so a_i = g (lecture step 3, first term).",
-                          partial(forces.gravity, g=np.asarray(effects.gravity.g, dtype=float)), pairwise=False))
+        ramp = start.duration if start is not None and start.model == "gravity_ramp" else None
+        formula = "f_i = rho_i g, so a_i = g (lecture step 3, first term)" + (
+            f"; during the damped start g ramps up over {ramp:g} s (Adami et al. 2012)." if ramp else ".")
+        terms.append(Term("gravity", formula, partial(forces.gravity, g=np.asarray(effects.gravity.g, dtype=float),
+                                                      ramp=ramp), pairwise=False))
     if effects.pressure is not None:
-        terms.append(pressure_term(disc.formulation))
+        terms.append(pressure_term(disc.formulation, effects.kernel_correction is not None))
     if effects.viscosity is not None:
         terms.append(viscosity_term(effects.viscosity, disc.formulation, scene.c0, disc.h))
+    if start is not None and start.model == "velocity":
+        terms.append(Term("damped_start", f"a_i = -zeta(t) v_i, zeta = {start.rate:g}/s x (1 + cos(pi t/T))/2 until "
+                          f"T = {start.duration:g} s (the damped start).",
+                          partial(forces.velocity_damping, rate=start.rate, duration=start.duration), pairwise=False))
     return terms
 
 
@@ -115,6 +126,10 @@ class ReferenceEngine:
         self.lower = np.array(scene.domain.lower, dtype=float)
         g = scene.effects.gravity
         self.g = np.asarray(g.g, dtype=float) if g is not None else np.zeros(scene.dim)
+        start = scene.effects.damped_start
+        ramped = start is not None and start.model == "gravity_ramp"
+        self.ramp = start.duration if ramped else None  # the gravity ramp's duration T
+        self.continuity = disc.density == "continuity"
         self.last_rho: np.ndarray | None = None  # density of the latest acceleration, in state order
 
     def check_size(self, n: int) -> None:
@@ -138,9 +153,14 @@ class ReferenceEngine:
         """Lecture step 1, the neighbours: every pair closer than the kernel's support (minimum image)."""
         return find_pairs(state.x, self.kernel, self.box)
 
+    def gravity_at(self, t: float) -> np.ndarray:
+        """g at time t: the scene's, times the gravity ramp's factor during a damped start."""
+        return forces.gravity_ramp(t, self.ramp) * self.g
+
     def density_and_pressure(self, pairs: Pairs, state: State) -> tuple[np.ndarray, np.ndarray]:
-        """Lecture steps 1-2: summation density, and the Tait pressure (0 without a pressure effect)."""
-        rho = summation_density(pairs, state.m)
+        """Lecture steps 1-2: summation density (or, with continuity density, the state's own), and
+        the Tait pressure (0 without a pressure effect)."""
+        rho = state.rho.copy() if self.continuity else summation_density(pairs, state.m)
         p = np.zeros_like(rho)
         pressure = self.scene.effects.pressure
         if pressure is not None:
@@ -153,14 +173,50 @@ class ReferenceEngine:
         """The wall model: (rho, p, v) as the force terms see them. Walls are at rest; with Adami walls
         their pressure, density and no-slip velocity come from the fluid (reference/walls.py)."""
         v = at_rest(state.is_wall, state.v)
-        if self.scene.walls is not None and self.scene.walls.model == "adami" and np.any(state.is_wall):
-            rho, p, v = adami_model(pairs, state.is_wall, rho, p, v, self.g, self.scene.effects.pressure,
-                                    self.scene.fluid.rho0, self.scene.k)
+        if self.adami and np.any(state.is_wall):
+            rho, p, v = adami_model(pairs, state.is_wall, rho, p, v, self.gravity_at(state.t),
+                                    self.scene.effects.pressure, self.scene.fluid.rho0, self.scene.k)
         return rho, p, v
 
+    @property
+    def adami(self) -> bool:
+        return self.scene.walls is not None and self.scene.walls.model == "adami"
+
+    def pair_density_rate(self, pairs: Pairs, state: State, rho: np.ndarray) -> np.ndarray | None:
+        """d rho_i/dt with continuity density (None with summation): the continuity equation with the
+        walls at rest, plus the scene's density diffusion. Adami walls take their density from the
+        wall model at every evaluation, so theirs is not advanced (rate 0)."""
+        if not self.continuity:
+            return None
+        drho = continuity_rate(pairs, state.m, at_rest(state.is_wall, state.v))
+        diffusion = self.scene.effects.density_diffusion
+        if diffusion is not None:
+            scene, h, V = self.scene, self.scene.discretisation.h, state.m / rho
+            if diffusion.model == "molteni":
+                drho += diffusion_molteni(pairs, rho, V, state.is_wall, diffusion.delta, h, scene.c0)
+            elif diffusion.model == "fourtakas":
+                drho += diffusion_fourtakas(pairs, rho, V, state.is_wall, diffusion.delta, h, scene.c0,
+                                            self.gravity_at(state.t), scene.fluid.rho0, scene.k,
+                                            scene.effects.pressure.gamma)
+            else:
+                raise ValueError(f"the reference engine has no density diffusion {diffusion.model!r}; "
+                                 f"registered: {', '.join(registry.DIFFUSION_MODELS)}")
+        if self.adami:
+            drho[state.is_wall] = 0.0
+        return drho
+
     def accelerations(self, pairs: Pairs, fields: Fields) -> dict[str, np.ndarray]:
-        """Lecture step 3: every force term's acceleration of every particle [m/s^2], by term name."""
-        return {term.name: term.function(pairs, fields) for term in self.terms}
+        """Lecture step 3: every force term's acceleration of every particle [m/s^2], by term name.
+
+        With kernel correction the pressure term takes L_i gradW_ij (reference/correction.py), L_i
+        from all of the particle's pairs; ``pairs`` may be a subset (sph explain's pieces)."""
+        corrected = None
+        if self.scene.effects.kernel_correction is not None and any(t.name == "pressure" for t in self.terms):
+            L = fields.L if fields.L is not None else np.broadcast_to(np.eye(pairs.dx.shape[1]),
+                                                                      (pairs.n,) + (pairs.dx.shape[1],) * 2)
+            corrected = corrected_pairs(pairs, L)
+        return {term.name: term.function(corrected if corrected is not None and term.name == "pressure" else pairs,
+                                         fields) for term in self.terms}
 
     def evaluate(self, state: State) -> Evaluation:
         """Lecture steps 1-3 at the state's x and v. Pure: the state is not changed."""
@@ -168,15 +224,30 @@ class ReferenceEngine:
         pairs = self.find_pairs(state)
         rho, p = self.density_and_pressure(pairs, state)
         rho, p, v = self.walls(pairs, state, rho, p)
-        terms = self.accelerations(pairs, Fields(state.m, rho, p, v))
+        terms = self.accelerations(pairs, self.fields(pairs, state, rho, p, v))
         a = sum(terms.values()) if terms else np.zeros_like(state.x)
         a = np.where(state.is_wall[:, None], 0.0, a)  # walls do not move
-        return Evaluation(rho=rho, p=p, a=a, terms=terms, pairs=len(pairs))
+        return Evaluation(rho=rho, p=p, a=a, terms=terms, pairs=len(pairs),
+                          drho=self.pair_density_rate(pairs, state, rho),
+                          fill=summation_density(pairs, state.m) / self.scene.fluid.rho0)
+
+    def fields(self, pairs: Pairs, state: State, rho: np.ndarray, p: np.ndarray, v: np.ndarray) -> Fields:
+        """The inputs of step 3, with the correction matrices L_i where the scene corrects the kernel."""
+        f = Fields(state.m, rho, p, v, state.t)
+        if self.scene.effects.kernel_correction is not None:
+            f.L = correction_matrices(pairs, f.V, state.is_wall)
+        return f
 
     def acceleration(self, state: State) -> np.ndarray:
         ev = self.evaluate(state)
         self.last_rho = ev.rho  # for the run driver's watchdog
         return ev.a
+
+    def density_rate(self, state: State) -> np.ndarray:
+        """d rho_i/dt at the state as it is (continuity density): the integrators call it with the
+        updated velocity (reference/integrate.py says why)."""
+        pairs = self.find_pairs(state)
+        return self.pair_density_rate(pairs, state, state.rho)
 
     def checkpoint_data(self) -> dict[str, np.ndarray]:
         """Nothing beyond the State: every step starts from scratch."""
@@ -196,7 +267,7 @@ class ReferenceEngine:
 
     def step(self, state: State, dt: float) -> None:
         """Lecture steps 1-5: one time step of size dt with the scene's integrator."""
-        self.integrator(state, dt, self.acceleration, self.wrap)
+        self.integrator(state, dt, self.acceleration, self.density_rate if self.continuity else None, self.wrap)
         state.t += dt
         state.step += 1
 

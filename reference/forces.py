@@ -20,14 +20,32 @@ class Fields:
     (zero for dummy walls, the no-slip extrapolation for Adami walls).
     """
 
-    def __init__(self, m: np.ndarray, rho: np.ndarray, p: np.ndarray, v: np.ndarray):
-        self.m, self.rho, self.p, self.v = m, rho, p, v
+    def __init__(self, m: np.ndarray, rho: np.ndarray, p: np.ndarray, v: np.ndarray, t: float = 0.0):
+        self.m, self.rho, self.p, self.v, self.t = m, rho, p, v, t
         self.V = m / rho  # particle volume V_i = m_i / rho_i
+        self.L: np.ndarray | None = None  # kernel correction matrices L_i (n, d, d), where the scene asks
 
 
-def gravity(pairs: Pairs, f: Fields, g: np.ndarray) -> np.ndarray:
-    """f_i = rho_i g, so a_i = g (lecture step 3, first term)."""
-    return np.broadcast_to(g, f.v.shape).copy()
+def gravity_ramp(t: float, duration: float | None) -> float:
+    """The damped start's factor on g: (1 + sin(pi (t/T - 1/2)))/2 for t < T, then 1 (Adami, Hu &
+    Adams 2012, J. Comput. Phys. 231, 7057, section 4.1). 1 without a damped start (T None)."""
+    if duration is None or t >= duration:
+        return 1.0
+    return 0.5 * (1.0 + np.sin(np.pi * (t / duration - 0.5)))
+
+
+def gravity(pairs: Pairs, f: Fields, g: np.ndarray, ramp: float | None = None) -> np.ndarray:
+    """f_i = rho_i g, so a_i = g (lecture step 3, first term); times the ramp's factor during a
+    damped start of duration ``ramp``."""
+    return np.broadcast_to(gravity_ramp(f.t, ramp) * g, f.v.shape).copy()
+
+
+def velocity_damping(pairs: Pairs, f: Fields, rate: float, duration: float) -> np.ndarray:
+    """a_i = -zeta(t) v_i, zeta(t) = rate (1 + cos(pi t/T))/2 for t < T, then 0: the velocity model of
+    the damped start, a dynamic relaxation that drains the energy of a start out of balance and
+    switches itself off smoothly (docs/physics.md, remedies)."""
+    zeta = 0.5 * rate * (1.0 + np.cos(np.pi * f.t / duration)) if f.t < duration else 0.0
+    return -zeta * f.v
 
 
 def pressure_lecture(pairs: Pairs, f: Fields) -> np.ndarray:

@@ -18,14 +18,14 @@ from __future__ import annotations
 
 import argparse
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import partial
 from pathlib import Path
 
 import numpy as np
 
 from sph.core.protocol import RunDiverged
-from sph.core.scene import Scene, load_scene
+from sph.core.scene import Scene, load_scene, with_changes
 from sph.core.state import State, lattice_count, make_state
 from sph.core.timestep import check_fixed_dt, dt_bounds
 from sph.driver import options
@@ -147,6 +147,13 @@ def lecture_choices(scene: Scene) -> tuple[list[str], list[str]]:
         else:
             others.append(name + (" (the lecture's mu/2 Laplacian form is printed beside it)" if function
                                   else f" ({NO_COUNTERPART}: a numerical viscosity)"))
+    if disc.density != "summation":
+        others.append(f"density {disc.density} (the lecture sums rho_i = sum_j m_j W_ij at every step)")
+    if effects.density_diffusion is not None:
+        others.append(f"density diffusion {effects.density_diffusion.model} (delta-SPH; {NO_COUNTERPART})")
+    if effects.damped_start is not None:
+        others.append(f"damped start {effects.damped_start.model} until t = {effects.damped_start.duration:g} s "
+                      f"({NO_COUNTERPART})")
     if scene.time.integrator == "symplectic_euler":
         ours.append("integrator symplectic_euler")
     else:
@@ -257,6 +264,9 @@ class Explanation:
     lecture: dict[str, tuple[np.ndarray | None, str]] = field(default_factory=dict)  # term -> (lecture's a_i, note)
     bounds: dict[str, float] = field(default_factory=dict)  # the time step's bounds by name [s]
     depth: float | None = None        # below the top of the fluid along g [m], for rho0 |g| (H - y)
+    rho_state: float | None = None    # continuity density: the state's rho_i, which the EOS takes
+    drho: dict[str, float] = field(default_factory=dict)  # continuity density: d rho_i/dt by part
+    drho_engine: float | None = None
     checks: dict[str, float] = field(default_factory=dict)
 
     @property
@@ -329,7 +339,7 @@ def _traced_step(engine: ReferenceEngine, state: State, dt: float, pid: int):
     traced = state.copy()
     k = _by_id(traced, pid)
     update: list[tuple[str, np.ndarray, str]] = []
-    engine.integrator(traced, dt, engine.acceleration, engine.wrap,
+    engine.integrator(traced, dt, engine.acceleration, engine.density_rate if engine.continuity else None, engine.wrap,
                       lambda equation, values, unit: update.append((equation, values[k].copy(), unit)))
     last = {unit: value for _, value, unit in update}
     if "m" not in last or "m/s" not in last:
@@ -337,6 +347,20 @@ def _traced_step(engine: ReferenceEngine, state: State, dt: float, pid: int):
                          "reference/integrate.py does not trace its position and velocity updates "
                          "(trace(equation, values, unit) after each)")
     return update, last["m"], last["m/s"]
+
+
+def _density_rate_parts(engine: ReferenceEngine, state: State, pairs: Pairs, rho: np.ndarray, i: int
+                        ) -> dict[str, float]:
+    """d rho_i/dt of continuity density, as the engine's density_rate gives it on i's pairs: the
+    continuity part (the rate without the scene's diffusion) and the diffusion's."""
+    mine = pairs.subset(pairs.i == i)
+    total = float(engine.pair_density_rate(mine, state, rho)[i])
+    diffusion = engine.scene.effects.density_diffusion
+    if diffusion is None:
+        return {"continuity": total}
+    plain = ReferenceEngine(with_changes(engine.scene, effects=replace(engine.scene.effects, density_diffusion=None)))
+    continuity = float(plain.pair_density_rate(mine, state, rho)[i])
+    return {"continuity": continuity, f"diffusion ({diffusion.model})": total - continuity}
 
 
 def _lecture_value(scene: Scene, term: Term, pairs: Pairs, fields: Fields, i: int) -> tuple[np.ndarray | None, str]:
@@ -365,8 +389,13 @@ def _checks(e: Explanation, ev, pair_terms: list[str]) -> dict[str, float]:
                   s.k / (s.fluid.rho0 * s.discretisation.h))  # the body or the pressure acceleration
     size = float(np.max(np.array(s.domain.upper) - np.array(s.domain.lower)))
     i = e.index
+    density = ({"density: m_i W(0) + sum_j m_j W_ij vs engine": _relative(e.rho_sum, ev.rho[i], s.fluid.rho0)}
+               if e.rho_state is None else
+               {"density: the state's rho_i vs engine": _relative(e.rho_state, ev.rho[i], s.fluid.rho0),
+                "d rho/dt: sum of the parts vs engine": _relative(sum(e.drho.values()), ev.drho[i],
+                                                                   s.fluid.rho0 * s.c0 / s.discretisation.h)})
     checks = {
-        "density: m_i W(0) + sum_j m_j W_ij vs engine": _relative(e.rho_sum, ev.rho[i], s.fluid.rho0),
+        **density,
         "pressure: EOS of that density vs engine": _relative(e.p_eos, ev.p[i], s.k),
         "terms: sum of the pieces vs engine's a_i": _relative(e.a_sum, ev.a[i], a_scale),
         "velocity update vs engine's step": _relative(e.v_new, e.v_engine, e.dt * a_scale),
@@ -403,15 +432,19 @@ def explain(path: str | Path, particles: int = DEFAULT_PARTICLES, step: int = 0,
     pairs = engine.find_pairs(state)                                             # steps 1-3, all particles,
     rho, p = engine.density_and_pressure(pairs, state)                           # the engine's own steps
     rho, p, v = engine.walls(pairs, state, rho, p)
-    fields = Fields(state.m, rho, p, v)
+    fields = engine.fields(pairs, state, rho, p, v)
     ev = engine.evaluate(state)                                                  # what the pieces must give
     neighbours = _neighbours(engine, state, pairs, fields, i)
     W0 = float(engine.kernel.W(np.zeros(1))[0])
     rho_sum = state.m[i] * W0 + sum(nb.m * nb.W for nb in neighbours)            # step 1 by hand
+    rho_state, drho = None, {}
+    if engine.continuity:                                                        # or the state's, and its rate
+        rho_state = float(state.rho[i])
+        drho = _density_rate_parts(engine, state, pairs, rho, i)
     pressure = scene.effects.pressure
     p_eos = 0.0 if pressure is None else float(tait_pressure(                    # step 2
-        np.array([rho_sum]), scene.fluid.rho0, scene.k, pressure.gamma, pressure.background,
-        pressure.clamp_negative)[0])
+        np.array([rho_sum if rho_state is None else rho_state]), scene.fluid.rho0, scene.k, pressure.gamma,
+        pressure.background, pressure.clamp_negative)[0])
     terms = _terms_by_kind(engine, state, pairs, fields, i)                      # step 3
     a_sum = sum((piece for parts in terms.values() for piece in parts.values()), np.zeros(scene.dim))
 
@@ -435,7 +468,8 @@ def explain(path: str | Path, particles: int = DEFAULT_PARTICLES, step: int = 0,
         shepard=float(raw["shepard"][0]),
         term_info={term.name: (_where(term), term.formula) for term in engine.terms},
         lecture={term.name: _lecture_value(scene, term, pairs, fields, i) for term in engine.terms},
-        bounds=dt_bounds(scene, *step_maxima(scene, state)), depth=_depth(scene, state, i))
+        bounds=dt_bounds(scene, *step_maxima(scene, state)), depth=_depth(scene, state, i),
+        rho_state=rho_state, drho=drho, drho_engine=None if ev.drho is None else float(ev.drho[i]))
     e.checks = _checks(e, ev, [term.name for term in engine.terms if term.pairwise])
     return e
 
@@ -486,8 +520,19 @@ def render(e: Explanation) -> str:
     add(f"  particle i = id {e.id}: x_i = {_vec(e.x, 10)} m, v_i = {_vec(e.v)} m/s, m_i = {e.m:.6g} {mass_unit}")
     add("")
 
+    if e.rho_state is not None:
+        add("Step 1  density by the continuity equation (discretisation.density = \"continuity\", not the "
+            "lecture's): the state carries rho_i, the integrator advances it by d rho_i/dt   "
+            "[reference/density.py: continuity_rate]")
+        add(f"  rho_i = {e.rho_state:.10g} kg/m^3 (the state's; engine: {e.rho_engine:.10g}; rho_i/rho0 - 1 = "
+            f"{e.rho_state / fluid.rho0 - 1:+.4g}); the lecture's sum below would give {e.rho_sum:.10g}")
+        add("  d rho_i/dt = sum_j m_j v_ij . gradW_ij" + (" + delta h c0 sum_j psi_ij . gradW_ij V_j (fluid j)"
+                                                         if s.effects.density_diffusion else "") + ":")
+        for part, value in e.drho.items():
+            add(f"      {part:28} {value:+.6g} kg/m^3/s")
+        add(f"      {'engine: ReferenceEngine.evaluate':28} {e.drho_engine:+.6g} kg/m^3/s")
     add("Step 1  density  rho_i = sum_j m_j W(|x_i - x_j|), self term included   "
-        "[reference/density.py: summation_density]")
+        "[reference/density.py: summation_density]" + ("  (for comparison)" if e.rho_state is not None else ""))
     add(f"  {len(e.neighbours)} neighbours within the support {disc.support:.6g} m "
         f"(reference/pairs.py: Pairs), nearest first:")
     add(f"  {'j':>6} {'kind':5} {'r_ij [m]':>11} {'q=r/h':>7} {'W_ij [1/m^' + str(d) + ']':>14} "
@@ -500,8 +545,9 @@ def render(e: Explanation) -> str:
     add(f"  sum_j m_j W_ij over the neighbours = {sum(by_kind.values()):.6g} kg/m^3 "
         f"(fluid {by_kind['fluid']:.6g}, wall {by_kind['wall']:.6g})")
     add(f"  self term m_i W(0) = {e.m:.6g} x {e.W0:.6g} = {e.m * e.W0:.6g} kg/m^3")
-    add(f"  rho_i = {e.m * e.W0:.6g} + {sum(by_kind.values()):.6g} = {e.rho_sum:.10g} kg/m^3   (engine: "
-        f"{e.rho_engine:.10g}; rho_i/rho0 - 1 = {e.rho_sum / fluid.rho0 - 1:+.4g})")
+    engine_rho = f"engine: {e.rho_engine:.10g}; " if e.rho_state is None else ""
+    add(f"  rho_i = {e.m * e.W0:.6g} + {sum(by_kind.values()):.6g} = {e.rho_sum:.10g} kg/m^3   ({engine_rho}"
+        f"rho_i/rho0 - 1 = {e.rho_sum / fluid.rho0 - 1:+.4g})")
     if s.walls is not None and s.walls.model == "adami" and any(nb.wall for nb in e.neighbours):
         add("  (wall rho_j, p_j above are the Adami values the force terms use: reference/walls.py: adami_model)")
     add("")
@@ -511,8 +557,9 @@ def render(e: Explanation) -> str:
     if pressure is None:
         add("  the scene has no [effects.pressure]: p = 0 and no pressure term")
     else:
-        ratio = (e.rho_sum / fluid.rho0) ** pressure.gamma - 1.0
-        add(f"  p_i = {s.k:.6g} Pa x ({e.rho_sum / fluid.rho0:.10g}^{pressure.gamma:g} - 1) "
+        rho_i = e.rho_sum if e.rho_state is None else e.rho_state
+        ratio = (rho_i / fluid.rho0) ** pressure.gamma - 1.0
+        add(f"  p_i = {s.k:.6g} Pa x ({rho_i / fluid.rho0:.10g}^{pressure.gamma:g} - 1) "
             f"+ {pressure.background:g} Pa = {s.k * ratio + pressure.background:.6g} Pa"
             + (" -> clamped to 0 (clamp_negative)" if pressure.clamp_negative and ratio < 0 else ""))
         add(f"  (engine: {e.p_engine:.6g} Pa)")
@@ -563,7 +610,8 @@ def render(e: Explanation) -> str:
 
     add(f"Steps 4-5  velocity and position   [reference/integrate.py: {s.time.integrator}]")
     for equation, value, unit in e.update:
-        add(f"  {equation:48} = {_vec(value, 10 if unit == 'm' else 6)} {unit}")
+        shown = _vec(value, 10 if unit == "m" else 6) if np.ndim(value) else f"{float(value):.10g}"
+        add(f"  {equation:48} = {shown} {unit}")
     add(f"  engine: ReferenceEngine.step:  v = {_vec(e.v_engine)} m/s, x = {_vec(e.x_engine, 10)} m")
     moved = e.x_engine - e.x
     add(f"  displacement x^(n+1) - x^n = {_vec(moved)} m  ({np.linalg.norm(moved) / disc.dx:.3g} dx)")

@@ -19,7 +19,8 @@ from sph.core import registry
 from sph.core.protocol import RunDiverged
 from sph.driver.engines import make_engine
 from sph.fast.cells import cell_of, counting_sort, make_grid, n_pieces, neighbour_range
-from sph.verification.cases.crosscheck import QUICK
+from sph.verification.cases.crosscheck import QUICK, REMEDY_FACTORS, remedy_allowed, remedy_name, remedy_rows, remedy_scene
+from sph.verification.covering import covered, pairwise
 from sph.verification.crosscheck import RTOL_EVALUATION, RTOL_POSITIONS, crosscheck
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -31,12 +32,40 @@ def test_crosscheck_on_every_shipped_scene(path):
     """One evaluation to rtol 1e-10 and 50 steps to 1e-8 in positions (the issue's bounds); the largest
     scenes at the quick profile's coarser dx (verification/cases/crosscheck.py: QUICK)."""
     result = crosscheck(sph.load_scene(path, QUICK.get(path.stem)))
-    assert max(result.rho, result.p, result.a) <= RTOL_EVALUATION, result.as_dict()
+    assert result.evaluation <= RTOL_EVALUATION, result.as_dict()
     assert result.positions <= RTOL_POSITIONS, result.as_dict()
 
 
+@pytest.mark.parametrize("row", remedy_rows(), ids=remedy_name)
+def test_crosscheck_of_the_remedies_pairwise(row):
+    """The remedy flags, swept pairwise with the wall model and the integrator on the dam break (the
+    quick profile's a/dx = 8): one evaluation with d rho/dt to rtol 1e-10, 50 steps to 1e-8 in positions
+    and in the evolved density (of rho0)."""
+    result = crosscheck(remedy_scene(row, quick=True))
+    assert result.passed, result.as_dict()
+
+
+@given(levels=st.lists(st.integers(1, 4), min_size=2, max_size=5))
+@settings(max_examples=30, deadline=None)
+def test_covering_design_meets_every_pair(levels):
+    """Every two factors meet in every allowed combination, with a constraint refusing some rows, and
+    the design is much smaller than the product when there are many factors."""
+    factors = {f"f{k}": tuple(range(n)) for k, n in enumerate(levels)}
+    allowed = lambda row: not (row["f0"] == 1 and row["f1"] == 1)  # noqa: E731  (like diffusion without continuity)
+    rows = pairwise(factors, allowed)
+    assert covered(rows, factors, allowed)
+    assert all(allowed(row) for row in rows)
+    assert len(rows) <= math.prod(levels)
+
+
+def test_remedy_sweep_covers_its_factors():
+    rows = remedy_rows()
+    assert covered(rows, REMEDY_FACTORS, remedy_allowed)
+    assert len(rows) < math.prod(len(v) for v in REMEDY_FACTORS.values()) / 5
+
+
 def _table(dim: int, kernel: str, formulation: str, periodic: bool, viscosity: str | None,
-           walls: str | None, gravity: bool) -> dict:
+           walls: str | None, gravity: bool, diffusion: str | None = None) -> dict:
     """A small box of fluid (about 150-400 particles) with the named choices."""
     dx = {1: 0.05, 2: 0.1, 3: 0.2}[dim]
     n_side = {1: 20, 2: 12, 3: 6}[dim]
@@ -61,6 +90,10 @@ def _table(dim: int, kernel: str, formulation: str, periodic: bool, viscosity: s
         table["effects"]["viscosity"] = {"model": "artificial", "alpha": 0.1}
     elif viscosity:
         table["effects"]["viscosity"] = {"model": viscosity, "mu": 1.0}
+    if diffusion is not None:  # continuity density, with diffusion unless "none"
+        table["discretisation"]["density"] = "continuity"
+        if diffusion != "none":
+            table["effects"]["density_diffusion"] = {"model": diffusion, "delta": 0.1}
     return table
 
 
@@ -74,6 +107,10 @@ CONFIGS = [
     dict(dim=3, kernel="wendland_c4", formulation="monaghan", periodic=True, viscosity="artificial", walls=None, gravity=False),
     dict(dim=2, kernel="wendland_c2", formulation="lecture", periodic=False, viscosity="artificial", walls="dummy", gravity=True),
     dict(dim=2, kernel="wendland_c4", formulation="monaghan", periodic=False, viscosity="laplacian", walls="adami", gravity=True),
+    dict(dim=2, kernel="wendland_c2", formulation="monaghan", periodic=False, viscosity="artificial", walls="dummy",
+         gravity=True, diffusion="fourtakas"),
+    dict(dim=3, kernel="cubic_spline", formulation="lecture", periodic=True, viscosity=None, walls=None, gravity=False,
+         diffusion="molteni"),
 ]
 
 
@@ -89,6 +126,8 @@ def _random_state(scene, jitter: float, mass_spread: float, speed: float, seed: 
     state.x[:, periodic] = lo[periodic] + np.mod(state.x[:, periodic] - lo[periodic], (hi - lo)[periodic])
     state.m[fluid] *= rng.uniform(1 - mass_spread, 1 + mass_spread, size=int(fluid.sum()))
     state.v[fluid] = rng.normal(scale=speed, size=state.v[fluid].shape)
+    if state.rho is not None:  # a disturbed evolved density
+        state.rho *= rng.uniform(0.99, 1.01, size=state.n)
     return state
 
 
@@ -99,7 +138,7 @@ def test_crosscheck_property(config, jitter, mass_spread, speed, seed):
     scene = sph.parse_scene(_table(**config))
     state = _random_state(scene, jitter, mass_spread, speed, seed)
     result = crosscheck(scene, state, steps=50)
-    assert max(result.rho, result.p, result.a) <= RTOL_EVALUATION, result.as_dict()
+    assert result.evaluation <= RTOL_EVALUATION, result.as_dict()
     assert result.positions <= RTOL_POSITIONS, result.as_dict()
 
 

@@ -1,10 +1,11 @@
 """Every method of sph/core/registry.py is implemented by both engines, and they agree on it.
 
-For each registered kernel, formulation, viscosity model, wall model and integrator, a tiny wall-
-bounded column is changed in that one choice and run on both engines: one evaluation must agree to
-the cross-check's rtol 1e-10 and five steps to 1e-8 in positions, and the choice must change the
-result (a method that an engine silently skipped, in both engines alike, would not). Scene
-validation refuses a name that is not registered.
+For each registered kernel, formulation, density method, viscosity model, density diffusion, kernel
+correction, damped start, wall model and integrator, a tiny wall-bounded column is changed in that
+one choice and run on both engines: one evaluation must agree to the cross-check's rtol 1e-10 and
+five steps to 1e-8 in positions, and the choice must change the result (a method that an engine
+silently skipped, in both engines alike, would not). Scene validation refuses a name that is not
+registered.
 """
 
 from __future__ import annotations
@@ -22,26 +23,42 @@ from sph.verification.crosscheck import crosscheck
 
 VISCOSITY = {"laplacian": "{model = \"laplacian\", mu = 0.5}", "morris": "{model = \"morris\", mu = 0.5}",
              "artificial": "{model = \"artificial\", alpha = 0.1}"}
+# the remedies' tables, each with what its category needs (diffusion: the continuity density)
+TABLES = {"effects.viscosity": VISCOSITY,
+          "effects.density_diffusion": {name: f'{{model = "{name}", delta = 0.2}}' for name in registry.DIFFUSION_MODELS},
+          "effects.kernel_correction": {name: f'{{model = "{name}"}}' for name in registry.CORRECTIONS},
+          "effects.damped_start": {name: f'{{model = "{name}", duration = 0.001'
+                                   + (", rate = 500.0" if "rate" in method.needs else "") + "}"
+                                   for name, method in registry.DAMPED_STARTS.items()}}
+NEEDS = {"effects.density_diffusion": {"discretisation.density": '"continuity"'}}
 METHODS = ([("discretisation.kernel", name) for name in registry.KERNELS]
            + [("discretisation.formulation", name) for name in registry.FORMULATIONS]
+           + [("discretisation.density", name) for name in registry.DENSITY_METHODS]
            + [("effects.viscosity", name) for name in registry.VISCOSITY_MODELS]
+           + [("effects.density_diffusion", name) for name in registry.DIFFUSION_MODELS]
+           + [("effects.kernel_correction", name) for name in registry.CORRECTIONS]
+           + [("effects.damped_start", name) for name in registry.DAMPED_STARTS]
            + [("walls.model", name) for name in registry.WALL_MODELS]
            + [("time.integrator", name) for name in registry.INTEGRATORS])
 # the base scene: TINY with a moving fluid (so that viscosity and the integrators have work to do)
 BASE = {"fluid.block[0].velocity": "[0.3, -0.2]", "time.dt": "2e-4"}
 
 
-def scene_with(key: str | None = None, name: str | None = None):
-    overrides = dict(BASE)
+def scene_with(key: str | None = None, name: str | None = None, base: dict | None = None):
+    overrides = dict(BASE if base is None else base)
     if key is not None:
-        overrides[key] = VISCOSITY[name] if key == "effects.viscosity" else f'"{name}"'
+        overrides.update(NEEDS.get(key, {}))
+        overrides[key] = TABLES[key][name] if key in TABLES else f'"{name}"'
     return parse_scene(TINY, overrides)
 
 
 def test_every_category_is_covered():
     """The test below draws from every category the registry declares."""
     assert {key for key, _ in METHODS} == {"discretisation.kernel", "discretisation.formulation",
-                                            "effects.viscosity", "walls.model", "time.integrator"}
+                                            "discretisation.density", "effects.viscosity",
+                                            "effects.density_diffusion", "effects.kernel_correction",
+                                            "effects.damped_start",
+                                            "walls.model", "time.integrator"}
     assert set(VISCOSITY) == set(registry.VISCOSITY_MODELS)
 
 
@@ -52,24 +69,29 @@ def test_both_engines_implement_and_agree_on(key, name):
     assert result.passed, result.as_dict()
     # the choice is not a no-op: five steps end elsewhere than with another choice in its category
     others = [n for k, n in METHODS if k == key and n != name]
-    if key == "effects.viscosity":
-        others = [None]  # against no viscosity at all
+    if key in TABLES:
+        others.append(None)  # against the effect's absence
     mine = one_step(scene)
     for other in others:
-        theirs = one_step(scene_with(key, other) if other is not None else scene_with())
+        theirs = one_step(scene_with(key, other) if other is not None else
+                          scene_with(base={**BASE, **NEEDS.get(key, {})}))
         assert not np.array_equal(mine, theirs), (name, other)
 
 
 def one_step(scene) -> np.ndarray:
-    """Positions and velocities by particle id after one fast-engine step."""
+    """Positions, velocities (and an evolved density) by particle id after two fast-engine steps
+    (a density remedy reaches the positions only through the second step's pressure)."""
     state = make_state(scene)
-    make_engine("fast", scene).step(state, 2e-4)
+    engine = make_engine("fast", scene)
+    engine.step(state, 2e-4)
+    engine.step(state, 2e-4)
     order = np.argsort(state.id)
-    return np.concatenate([state.x[order], state.v[order]], axis=1)
+    rho = state.rho[order, None] if state.rho is not None else np.zeros((state.n, 1))
+    return np.concatenate([state.x[order], state.v[order], rho], axis=1)
 
 
-@pytest.mark.parametrize("key", ["discretisation.kernel", "discretisation.formulation", "walls.model",
-                                 "time.integrator"])
+@pytest.mark.parametrize("key", ["discretisation.kernel", "discretisation.formulation", "discretisation.density",
+                                 "walls.model", "time.integrator"])
 def test_unregistered_names_are_refused(key):
     with pytest.raises(SceneError, match="is not allowed"):
         parse_scene(TINY, {**BASE, key: '"no_such_method"'})

@@ -7,6 +7,7 @@ into pytest's tmp_path; nothing runs an engine except through make_state's geome
 from __future__ import annotations
 
 import copy
+import typing
 import dataclasses
 import math
 import string
@@ -34,7 +35,7 @@ HYPOTHESIS = settings(max_examples=60, deadline=None, database=None,
 FULL = {
     "scene": {"name": "full", "dimension": 2, "t_end": 0.002, "description": "all keys"},
     "discretisation": {"dx": 0.1, "h_over_dx": 1.3, "kernel": "wendland_c2", "formulation": "lecture",
-                       "q_max": 3.0},
+                       "q_max": 3.0, "density": "continuity"},
     "time": {"integrator": "leapfrog", "dt": "auto", "cfl": 0.9, "allow_unstable_dt": False},
     "domain": {"lower": [-0.4, -0.4], "upper": [1.4, 1.4], "periodic": [False, False]},
     "fluid": {"rho0": 1000.0, "mass": "rest_density", "jitter": 0.0, "seed": 1,
@@ -45,10 +46,14 @@ FULL = {
               "block": [{"lower": [1.05, 0.0], "upper": [1.35, 0.3]}]},
     "effects": {"gravity": {"g": [0.0, -9.81]},
                 "pressure": {"c0": 20.0, "gamma": 7.0, "background": 0.0, "clamp_negative": True},
-                "viscosity": {"model": "laplacian", "mu": 1e-3}},
+                "viscosity": {"model": "laplacian", "mu": 1e-3},
+                "density_diffusion": {"model": "fourtakas", "delta": 0.1},
+                "kernel_correction": {"model": "bonet_lok"},
+                "damped_start": {"model": "velocity", "duration": 0.001, "rate": 100.0}},
     "output": {"every": 0.001, "formats": ["npz", "vtu", "vti"],
                "grid": {"spacing": 0.2, "lower": [0.0, 0.0], "upper": [1.0, 1.0], "shepard": True},
-               "hydrostatic_check": True, "checkpoint_every": 500},
+               "hydrostatic_check": True, "checkpoint_every": 500,
+               "probe": [{"point": [0.5, 0.3], "every": 0.001, "fields": ["p", "v"], "name": "middle"}]},
 }
 
 
@@ -141,6 +146,11 @@ def test_full_scene_is_valid_and_covers_every_key() -> None:
     keys(sph.core.scene.Block, FULL["fluid"]["block"][0], "fluid.block[0].")
     keys(sph.core.scene.Container, FULL["walls"]["container"], "walls.container.")
     keys(sph.core.scene.Grid, FULL["output"]["grid"], "output.grid.")
+    keys(sph.core.scene.Probe, FULL["output"]["probe"][0], "output.probe[0].")
+    keys(sph.core.scene.Effects, FULL["effects"], "effects.")
+    for name in ("density_diffusion", "kernel_correction", "damped_start"):
+        cls = typing.get_args(typing.get_type_hints(sph.core.scene.Effects)[name])[0]
+        keys(cls, FULL["effects"][name], f"effects.{name}.")
 
 
 # ---- unknown and misspelt keys ----------------------------------------------------------------
@@ -447,7 +457,8 @@ def test_bad_overrides_name_the_path(key: str, raw: str, path: str, fragment: st
 def test_an_inline_table_replaces_a_whole_table_and_unset_removes_one() -> None:
     whole = parse_scene(FULL, {"effects.viscosity": '{model = "artificial", alpha = 0.05}'})
     assert whole.effects.viscosity == sph.core.scene.Viscosity(model="artificial", alpha=0.05)
-    assert parse_scene(FULL, {"effects.viscosity": None}).effects.active == ("gravity", "pressure")
+    assert parse_scene(FULL, {"effects.viscosity": None}).effects.active == (
+        "gravity", "pressure", "density_diffusion", "kernel_correction", "damped_start")
     assert parse_scene(FULL, {"walls": None}).walls is None
     # a key removed takes its default; --unset runs before --set, so a table can be emptied and refilled
     assert parse_scene(FULL, {"time.cfl": None}).time.cfl == 1.0

@@ -1,9 +1,10 @@
 """The engine cross-check: the reference and the fast engine on the same state must agree.
 
-One evaluation: density, pressure and acceleration of the fluid to rtol 1e-10, with an absolute
-tolerance of 1e-10 times the field's largest magnitude (a component that cancels to ~0 cannot carry
-a relative error). Fifty steps: positions to 1e-8 relative to the domain size. Particles are
-matched by id, since the fast engine reorders them.
+One evaluation: density, pressure and acceleration of the fluid (and, with continuity density,
+d rho/dt of every particle) to rtol 1e-10, with an absolute tolerance of 1e-10 times the field's
+largest magnitude (a component that cancels to ~0 cannot carry a relative error). Fifty steps:
+positions to 1e-8 relative to the domain size, and an evolved density to 1e-8 of rho0. Particles
+are matched by id, since the fast engine reorders them.
 """
 
 from __future__ import annotations
@@ -31,14 +32,21 @@ class CrossCheck:
     positions: float
     steps: int
     particles: int
+    drho: float = 0.0       # d rho/dt at the evaluation (continuity density)
+    density: float = 0.0    # the evolved density after the steps, relative to rho0 (continuity density)
+
+    @property
+    def evaluation(self) -> float:
+        return max(self.rho, self.p, self.a, self.drho)
 
     @property
     def passed(self) -> bool:
-        return max(self.rho, self.p, self.a) <= RTOL_EVALUATION and self.positions <= RTOL_POSITIONS
+        return self.evaluation <= RTOL_EVALUATION and max(self.positions, self.density) <= RTOL_POSITIONS
 
     def as_dict(self) -> dict:
-        return {"rho": self.rho, "p": self.p, "a": self.a, "positions": self.positions,
-                "steps": self.steps, "particles": self.particles, "passed": self.passed}
+        return {"rho": self.rho, "p": self.p, "a": self.a, "drho": self.drho, "positions": self.positions,
+                "density": self.density, "steps": self.steps, "particles": self.particles,
+                "passed": self.passed}
 
 
 def field_error(reference: np.ndarray, fast: np.ndarray, floor: float = 0.0) -> float:
@@ -71,6 +79,8 @@ def crosscheck(scene: Scene, state: State | None = None, steps: int = 50, dt: fl
     floors = {"rho": scene.fluid.rho0, "p": scene.k,
               "a": scene.k / (scene.fluid.rho0 * scene.discretisation.h)}
     errors = {k: field_error(getattr(er, k)[fluid], getattr(ef, k)[fluid], floors[k]) for k in floors}
+    if er.drho is not None:  # every particle: dummy walls evolve their density too
+        errors["drho"] = field_error(er.drho, ef.drho, scene.fluid.rho0 * scene.c0 / scene.discretisation.h)
     if dt is None:
         dt = time_step(scene, state)
     s_ref, s_fast = state.copy(), state.copy()
@@ -79,5 +89,8 @@ def crosscheck(scene: Scene, state: State | None = None, steps: int = 50, dt: fl
         fast.step(s_fast, dt)
     size = float(np.max(np.array(scene.domain.upper) - np.array(scene.domain.lower)))
     drift = float(np.max(np.abs(by_id(s_ref, s_ref.x) - by_id(s_fast, s_fast.x)))) / size
-    return CrossCheck(rho=errors["rho"], p=errors["p"], a=errors["a"], positions=drift, steps=steps,
-                      particles=state.n)
+    density = 0.0
+    if s_ref.rho is not None:
+        density = float(np.max(np.abs(by_id(s_ref, s_ref.rho) - by_id(s_fast, s_fast.rho)))) / scene.fluid.rho0
+    return CrossCheck(rho=errors["rho"], p=errors["p"], a=errors["a"], drho=errors.get("drho", 0.0),
+                      positions=drift, density=density, steps=steps, particles=state.n)

@@ -20,13 +20,18 @@ class Evaluation:
     """Lecture steps 1-3 at one state, in the state's particle order: density, pressure, acceleration.
 
     ``terms`` holds each force term's acceleration where an engine keeps them (the reference does);
-    ``pairs`` counts the interacting ordered pairs (i, j), i != j.
+    ``pairs`` counts the interacting ordered pairs (i, j), i != j; ``drho`` is d rho/dt with
+    continuity density (None with summation); ``fill`` the kernel completeness S_i = sum_j m_j W_ij / rho0
+    over all particles, self included: the rest volumes m_j / rho0 filling the kernel, from positions
+    and masses only (1 where the kernel is full; the diagnostics' free-surface test).
     """
     rho: np.ndarray
     p: np.ndarray
     a: np.ndarray
     terms: dict[str, np.ndarray] = field(default_factory=dict)
     pairs: int = 0
+    drho: np.ndarray | None = None
+    fill: np.ndarray | None = None
 
 
 class Engine(Protocol):

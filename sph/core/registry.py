@@ -97,8 +97,34 @@ INTEGRATORS: dict[str, Method] = _by_name(
     Method("leapfrog", "kick-drift-kick, one force evaluation per step", order=2),
     Method("explicit_euler", "drift then kick with the old velocity: for teaching, its energy drifts", order=1),
 )
-# The effects a scene can name, in the order the force terms are computed (lecture step 3).
-EFFECTS: tuple[str, ...] = ("gravity", "pressure", "viscosity")
+DENSITY_METHODS: dict[str, Method] = _by_name(
+    Method("summation", "lecture step 1: rho_i = sum_j m_j W_ij, self term included"),
+    Method("continuity", "Monaghan (1992): d rho_i/dt = sum_j m_j v_ij . gradW_ij, rho carried by the state",
+           needs_effects=("pressure",)),
+)
+# Remedies beyond the lecture (docs/physics.md, remedies); each needs what ``needs_effects`` names.
+DIFFUSION_MODELS: dict[str, Method] = _by_name(
+    Method("molteni", "Molteni & Colagrossi (2009): delta h c0 sum_j 2 (rho_j - rho_i) x_ji . gradW_ij / r^2 V_j",
+           needs=("delta",), needs_effects=("pressure",)),
+    Method("fourtakas", "Fourtakas et al. (2019): Molteni's term less the hydrostatic density difference",
+           needs=("delta",), needs_effects=("pressure", "gravity")),
+)
+CORRECTIONS: dict[str, Method] = _by_name(
+    Method("bonet_lok", "Bonet & Lok (1999): L_i gradW_ij in the pressure term, L_i = (sum_j V_j x_ji (x) gradW_ij)^-1",
+           needs_effects=("pressure",)),
+)
+# Below this |det M_i| the correction matrix is not inverted (L_i = I): a nearly empty kernel.
+CORRECTION_MIN_DET = 0.1
+DAMPED_STARTS: dict[str, Method] = _by_name(
+    Method("gravity_ramp", "Adami, Hu & Adams (2012): g grows as (1 + sin(pi (t/T - 1/2)))/2 over t < T",
+           needs=("duration",), needs_effects=("gravity",)),
+    Method("velocity", "a damping force -zeta(t) v_i, zeta = rate (1 + cos(pi t/T))/2 over t < T "
+           "(dynamic relaxation of a start out of balance)", needs=("duration", "rate")),
+)
+# The effects a scene can name, in the order the engines compute them (lecture step 3's force terms,
+# then the remedies that act on the density).
+EFFECTS: tuple[str, ...] = ("gravity", "pressure", "viscosity", "density_diffusion", "kernel_correction",
+                            "damped_start")
 
 
 def support(kernel: str, h: float, q_max: float) -> float:

@@ -60,6 +60,9 @@ class Discretisation:
                             doc="form of the pressure force in the momentum equation")
     q_max: float = spec(3.0, check=in_range(1.0, 6.0),
                         doc="gaussian truncation radius in units of h (gaussian kernel only) [-]")
+    density: str = spec("summation", choices=tuple(registry.DENSITY_METHODS),
+                        doc="summation (lecture step 1) or continuity: the state carries rho and the "
+                        "integrator advances it by d rho/dt")
 
     @property
     def h(self) -> float:
@@ -205,10 +208,46 @@ class Viscosity:
 
 
 @dataclass(frozen=True)
+class DensityDiffusion:
+    """delta-SPH: a diffusive term in the continuity equation that damps its density noise."""
+    model: str = spec("molteni", choices=tuple(registry.DIFFUSION_MODELS), doc="form of the diffusive term")
+    delta: float = spec(0.1, check=in_range(0.0, 1.0, lo_open=True), doc="its coefficient delta [-]")
+
+
+@dataclass(frozen=True)
+class KernelCorrection:
+    """A corrected kernel gradient in the pressure term: exact for linear pressure fields."""
+    model: str = spec("bonet_lok", choices=tuple(registry.CORRECTIONS), doc="the correction")
+
+
+@dataclass(frozen=True)
+class DampedStart:
+    """A start that brings a scene into balance gently; over at t = duration, before figures are taken."""
+    duration: float = spec(check=positive, doc="time T over which it acts [s]")
+    model: str = spec("gravity_ramp", choices=tuple(registry.DAMPED_STARTS), doc="how the start is damped")
+    rate: float | None = spec(None, check=positive, doc="the velocity model's damping rate zeta at t = 0 "
+                              "(refused by gravity_ramp) [1/s]")
+
+    def validate(self, path: str) -> None:
+        needs = registry.DAMPED_STARTS[self.model].needs
+        if "rate" in needs and self.rate is None:
+            raise SceneError(f"{path}.rate", f"the {self.model} model needs rate (the damping rate, 1/s), "
+                             f"e.g. 2 x 2 pi / (the slowest period to damp)")
+        if "rate" not in needs and self.rate is not None:
+            raise SceneError(f"{path}.rate", f"not used by the {self.model} model: remove it with --unset {path}.rate")
+
+
+@dataclass(frozen=True)
 class Effects:
     gravity: Gravity | None = spec(None, doc="uniform body force; absent: none")
     pressure: Pressure | None = spec(None, doc="pressure from the equation of state; absent: no pressure force")
     viscosity: Viscosity | None = spec(None, doc="viscous force; absent: inviscid")
+    density_diffusion: DensityDiffusion | None = spec(None, doc="delta-SPH density diffusion (needs "
+                                                      "discretisation.density = \"continuity\"); absent: none")
+    kernel_correction: KernelCorrection | None = spec(None, doc="kernel gradient correction of the pressure "
+                                                      "term; absent: the plain gradient")
+    damped_start: DampedStart | None = spec(None, doc="a damped start (gravity ramp or velocity damping); "
+                                            "absent: full forces from t = 0")
 
     @property
     def active(self) -> tuple[str, ...]:
@@ -225,6 +264,21 @@ class Grid:
     shepard: bool = spec(True, doc="divide by sum_j V_j W (free surfaces)")
 
 
+PROBE_FIELDS = ("p", "v", "rho")
+
+
+@dataclass(frozen=True)
+class Probe:
+    """A point where the fluid's fields are sampled by Shepard interpolation at a fixed interval."""
+    point: tuple[float, ...] = spec(doc="where to sample; a point on a closed wall face is moved h into the "
+                                    "fluid along its normal [m]")
+    every: float = spec(check=positive, doc="simulated time between samples; the step lands on them [s]")
+    fields: tuple[str, ...] = spec(PROBE_FIELDS, choices=PROBE_FIELDS, doc="what to sample: p, v, rho")
+    name: str = spec("", check=lambda s: None if re.fullmatch(r"[A-Za-z0-9_.-]{0,60}", s) else
+                     "must be up to 60 letters, digits, '_', '.' or '-' (it names the probe's file)",
+                     doc="the probe's name and file probes/NAME.csv; default probe_K")
+
+
 @dataclass(frozen=True)
 class Output:
     every: float | None = spec(None, check=positive, doc="simulated time between outputs; default: t_end/20 [s]")
@@ -232,6 +286,7 @@ class Output:
                                     doc="snapshot files: npz particle arrays (always written), vtu particles "
                                     "and vti grid for ParaView (vti needs [output.grid])")
     grid: Grid | None = spec(None, doc="a regular grid the fields are interpolated to")
+    probe: tuple[Probe, ...] = spec((), doc="[[output.probe]] points sampled over time (CSV in probes/)")
     hydrostatic_check: bool = spec(False, doc="report the bottom pressure against rho0 g H, averaged "
                                    "over the second half of the run (for columns at rest)")
     checkpoint_every: int = spec(1000, check=non_negative, doc="steps between checkpoints for --resume "
@@ -319,6 +374,7 @@ class Scene:
                 and self.effects.pressure is None:
             raise SceneError("effects.viscosity.model", "the artificial viscosity scales with the sound "
                              "speed: it needs [effects.pressure] (c0 or k)")
+        self._validate_remedies()
         grid = self.output.grid
         if grid is not None:
             _require_dim("output.grid", "lower", grid.lower, d)
@@ -328,6 +384,18 @@ class Scene:
                 if not upper[a] > lower[a]:
                     raise SceneError("output.grid.upper", f"must exceed lower on axis {AXES[a]} "
                                      f"(defaults: the domain): {upper[a]} <= {lower[a]}")
+        names = []
+        for k, probe in enumerate(self.output.probe):
+            _require_dim(f"output.probe[{k}]", "point", probe.point, d)
+            if any(not lo <= q <= hi for q, lo, hi in zip(probe.point, self.domain.lower, self.domain.upper)):
+                raise SceneError(f"output.probe[{k}].point", f"{list(probe.point)} lies outside the domain "
+                                 f"{list(self.domain.lower)} to {list(self.domain.upper)}")
+            if not probe.fields:
+                raise SceneError(f"output.probe[{k}].fields", "names no field: give some of p, v, rho")
+            names.append(probe.name or f"probe_{k}")
+        repeated = sorted({n for n in names if names.count(n) > 1})
+        if repeated:
+            raise SceneError("output.probe", f"two probes are named {repeated[0]!r}: each names its own file")
         if "vti" in self.output.formats and grid is None:
             raise SceneError("output.formats", 'the "vti" format needs an [output.grid] section')
         disc = self.discretisation
@@ -346,6 +414,33 @@ class Scene:
             for a in range(d):
                 if b.lower[a] < self.domain.lower[a] - 1e-12 or b.upper[a] > self.domain.upper[a] + 1e-12:
                     raise SceneError(f"fluid.block[{k}]", f"lies outside the domain on axis {AXES[a]}")
+
+
+    def _validate_remedies(self) -> None:
+        """Refuse remedy combinations the registry does not declare (each method's needs_effects)."""
+        effects = self.effects
+        method = registry.DENSITY_METHODS[self.discretisation.density]
+        for need in method.needs_effects:
+            if getattr(effects, need) is None:
+                raise SceneError("discretisation.density", f"{method.name} density needs [effects.{need}] "
+                                 f"(the density only acts through the pressure)")
+        chosen = [("density_diffusion", registry.DIFFUSION_MODELS), ("kernel_correction", registry.CORRECTIONS),
+                  ("damped_start", registry.DAMPED_STARTS)]
+        for name, methods in chosen:
+            table = getattr(effects, name)
+            if table is None:
+                continue
+            for need in methods[table.model].needs_effects:
+                if getattr(effects, need) is None:
+                    raise SceneError(f"effects.{name}.model", f"{table.model} needs [effects.{need}]")
+        if effects.density_diffusion is not None and self.discretisation.density != "continuity":
+            raise SceneError("effects.density_diffusion", "diffuses the density of the continuity equation: "
+                             "it needs discretisation.density = \"continuity\" (summation density has no "
+                             "rate to add it to)")
+        if effects.damped_start is not None and effects.damped_start.duration >= self.scene.t_end:
+            raise SceneError("effects.damped_start.duration", f"must end before scene.t_end "
+                             f"({self.scene.t_end} s), so that figures are taken after it, got "
+                             f"{effects.damped_start.duration}")
 
 
 _KEY = re.compile(r"([^.\[\]]+)(?:\[(\d+)\])?")

@@ -25,6 +25,9 @@ class State:
 
     ``a`` is the acceleration of the last force evaluation; the leapfrog integrator reuses it
     (kick-drift-kick with one evaluation per step), so it is part of the state for checkpoints.
+    With continuity density (``discretisation.density = "continuity"``) the state also carries
+    every particle's density ``rho`` (N,), which the integrator advances; with summation density it
+    is None: rho follows from x.
     """
     x: np.ndarray
     v: np.ndarray
@@ -34,6 +37,10 @@ class State:
     t: float = 0.0
     step: int = 0
     a: np.ndarray | None = field(default=None, repr=False)
+    rho: np.ndarray | None = field(default=None, repr=False)
+
+    ARRAYS = ("x", "v", "m", "is_wall", "id")
+    OPTIONAL = ("a", "rho")  # per-particle arrays that a state may carry
 
     @property
     def n(self) -> int:
@@ -51,20 +58,30 @@ class State:
     def n_fluid(self) -> int:
         return int(np.count_nonzero(~self.is_wall))
 
+    def arrays(self) -> dict[str, np.ndarray]:
+        """Every per-particle array the state holds, by name (the optional ones where present)."""
+        names = self.ARRAYS + tuple(k for k in self.OPTIONAL if getattr(self, k) is not None)
+        return {k: getattr(self, k) for k in names}
+
     def copy_into(self, other: "State | None") -> "State":
         """A copy of this state, reusing ``other``'s arrays where the shapes allow (no allocation
         on the hot path: the run driver keeps the last good state every step)."""
-        if other is None or other.x.shape != self.x.shape or (other.a is None) != (self.a is None):
+        if other is None or other.x.shape != self.x.shape or any(
+                (getattr(other, k) is None) != (getattr(self, k) is None) for k in self.OPTIONAL):
             return self.copy()
-        for name in ("x", "v", "m", "is_wall", "id") + (("a",) if self.a is not None else ()):
-            np.copyto(getattr(other, name), getattr(self, name))
+        for name, array in self.arrays().items():
+            np.copyto(getattr(other, name), array)
         other.t, other.step = self.t, self.step
         return other
 
     def copy(self) -> "State":
-        return replace(self, x=self.x.copy(), v=self.v.copy(), m=self.m.copy(),
-                       is_wall=self.is_wall.copy(), id=self.id.copy(),
-                       a=None if self.a is None else self.a.copy())
+        return replace(self, **{k: a.copy() for k, a in self.arrays().items()})
+
+    def permuted(self, order: np.ndarray, gather=None) -> None:
+        """Reorder every particle array in place by ``order`` (state[k] = old state[order[k]]);
+        ``gather(array, order)`` may replace plain indexing (the fast engine's parallel copy)."""
+        for name, array in self.arrays().items():
+            setattr(self, name, gather(array, order) if gather is not None else array[order])
 
 
 def lattice_shape(lower: tuple[float, ...], upper: tuple[float, ...], dx: float) -> tuple[int, ...]:
@@ -116,8 +133,12 @@ def rest_mass(scene: Scene) -> float:
     The lecture leaves masses open; m = rho0 dx^d ("volume") gives rho0 times the kernel's lattice
     sum sum_j dx^d W_ij (1.0105 for Wendland C2 at h/dx = 1.3 in 2-D), a 7 % stiffness offset in the
     Tait pressure. Dividing by the lattice sum removes that offset, so a lattice at rest has p = 0.
+    With continuity density the state starts at rho0 whatever the kernel, so the mass that goes with
+    it is rho0 dx^d (mass = density x volume, and the column's surface is where its mass puts it).
     """
     disc = scene.discretisation
+    if disc.density == "continuity":
+        return scene.fluid.rho0 * disc.dx**scene.dim
     kernel = KERNELS[disc.kernel]
     reach = int(math.ceil(disc.support / disc.dx)) + 1
     offsets = np.arange(-reach, reach + 1) * disc.dx
@@ -199,6 +220,20 @@ def count_particles(scene: Scene) -> tuple[int, int]:
     return fluid, walls
 
 
+def _column(scene: Scene, block: Block, x: np.ndarray) -> tuple[int, float, float, float, np.ndarray]:
+    """(axis, up sign, bottom, height, y0 above the bottom) of a hydrostatic block's lattice points."""
+    g = np.asarray(scene.effects.gravity.g, dtype=float)
+    axis = int(np.flatnonzero(g)[0])
+    sign = -np.sign(g[axis])  # "up" is against gravity
+    bottom, top = (block.lower[axis], block.upper[axis]) if sign > 0 else (block.upper[axis], block.lower[axis])
+    return axis, sign, bottom, abs(top - bottom), sign * (x[:, axis] - bottom)
+
+
+def tait_depth_factor(scene: Scene, depth: np.ndarray) -> np.ndarray:
+    """u = 1 + rho0 |g| s / k at depth s of fluid of density rho0 above: rho = rho0 u^(1/gamma)."""
+    return 1.0 + scene.fluid.rho0 * float(np.linalg.norm(scene.effects.gravity.g)) / scene.k * depth
+
+
 def hydrostatic_compression(scene: Scene, block: Block, x: np.ndarray) -> np.ndarray:
     """Move lattice points along gravity so that the column starts in Tait hydrostatic balance.
 
@@ -207,20 +242,41 @@ def hydrostatic_compression(scene: Scene, block: Block, x: np.ndarray) -> np.nda
     y = integral_0^y0 rho0/rho dy0' = [u(0)^(1-1/gamma) - u(y0)^(1-1/gamma)] / (a (1 - 1/gamma)),
     u(y0) = 1 + a (H0 - y0), a = rho0 g / k, measured from the block's bottom against gravity.
     """
-    g = np.asarray(scene.effects.gravity.g, dtype=float)
-    axis = int(np.flatnonzero(g)[0])
-    sign = -np.sign(g[axis])  # "up" is against gravity
-    gamma = scene.effects.pressure.gamma
-    a = scene.fluid.rho0 * abs(g[axis]) / scene.k
-    bottom, top = (block.lower[axis], block.upper[axis]) if sign > 0 else (block.upper[axis], block.lower[axis])
-    height = sign * (x[:, axis] - bottom)  # y0 above the bottom
-    total = abs(top - bottom)
-    e = 1.0 - 1.0 / gamma
-    u = lambda y0: 1.0 + a * (total - y0)  # noqa: E731
+    axis, sign, bottom, total, height = _column(scene, block, x)
+    e = 1.0 - 1.0 / scene.effects.pressure.gamma
+    a = tait_depth_factor(scene, np.array(1.0)) - 1.0
+    u = lambda y0: tait_depth_factor(scene, total - y0)  # noqa: E731
     compressed = (u(0.0) ** e - u(height) ** e) / (a * e)
     out = x.copy()
     out[:, axis] = bottom + sign * compressed
     return out
+
+
+def initial_density(scene: Scene, x_f: np.ndarray, x_w: np.ndarray) -> np.ndarray:
+    """The density a continuity-density state starts from, fluid then walls [kg/m^3].
+
+    rho0 everywhere (the rest mass makes summation density rho0 on a lattice), except below the
+    top of hydrostatic blocks: there the Tait density rho0 u^(1/gamma) of the depth, in the fluid
+    (by its lattice depth, as laid) and in the wall particles beneath it (by their depth below the
+    highest hydrostatic top), so that a column and its floor start in balance."""
+    rho0 = scene.fluid.rho0
+    rho = np.full(len(x_f) + len(x_w), rho0)
+    tops, start = [], 0
+    blocks = scene.fluid.block if scene.fluid.particles is None else ()
+    for block in blocks:
+        count = lattice_count(block.lower, block.upper, scene.discretisation.dx)
+        if block.hydrostatic:
+            x0 = lattice(block.lower, block.upper, scene.discretisation.dx)
+            axis, sign, bottom, total, height = _column(scene, block, x0)
+            gamma = scene.effects.pressure.gamma
+            rho[start:start + count] = rho0 * tait_depth_factor(scene, total - height) ** (1.0 / gamma)
+            tops.append((axis, sign, bottom + sign * total))
+        start += count
+    if tops and len(x_w):
+        axis, sign, top = max(tops, key=lambda t: t[1] * t[2])
+        depth = np.maximum(sign * (top - x_w[:, axis]), 0.0)
+        rho[len(x_f):] = rho0 * tait_depth_factor(scene, depth) ** (1.0 / scene.effects.pressure.gamma)
+    return rho
 
 
 PARTICLE_FILE = {"x": Array("real", ("N", "d")), "v": Array("real", ("N", "d")), "m": Array("real", ("N",))}
@@ -304,7 +360,8 @@ def make_state(scene: Scene) -> State:
         m_w = np.full(len(x_w), scene.fluid.rho0 * dx**dim)
     x = np.concatenate([x_f, x_w])
     n = len(x)
-    return State(x=np.ascontiguousarray(x, dtype=np.float64),
+    rho = initial_density(scene, x_f, x_w) if scene.discretisation.density == "continuity" else None
+    return State(rho=rho, x=np.ascontiguousarray(x, dtype=np.float64),
                  v=np.concatenate([v_f, np.zeros_like(x_w)]).astype(np.float64),
                  m=np.concatenate([m_f, m_w]).astype(np.float64),
                  is_wall=np.concatenate([np.zeros(len(x_f), bool), np.ones(len(x_w), bool)]),

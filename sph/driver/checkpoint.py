@@ -1,7 +1,7 @@
 """Checkpoints: everything a run needs to continue bit for bit, in one atomically written file.
 
-``checkpoint.npz`` in the run folder holds the State (x, v, m, is_wall, id, a, t, step) in its
-current particle order, the engine's own cached data (the fast engine's neighbour list is rebuilt
+``checkpoint.npz`` in the run folder holds the State (x, v, m, is_wall, id, a, t, step, and rho
+with continuity density) in its current particle order, the engine's own cached data (the fast engine's neighbour list is rebuilt
 from the positions it was built at, so a resumed run sums pairs in the same order), and the
 driver's loop state (next output time, first dt, the diagnostics recorded so far) as JSON.
 The scene as used is beside it in ``scene.json``, and ``run.json`` holds the run's id.
@@ -38,6 +38,7 @@ LAYOUT = {
     "x": Array("real", ("N", "d")), "v": Array("real", ("N", "d")), "m": Array("real", ("N",)),
     "is_wall": Array("bool", ("N",)), "id": Array("int", ("N",)),
     "a": Array("real", ("N", "d"), optional=True),
+    "rho": Array("real", ("N",), optional=True),
     "t": Array("real", ()), "step": Array("int", ()),
     "driver": Array("text", ()), "run_id": Array("text", ()), "checksum": Array("text", ()),
 }
@@ -82,11 +83,8 @@ def run_id(folder: Path) -> str:
 
 
 def save_checkpoint(folder: Path, state: State, engine_data: dict[str, np.ndarray], driver: dict) -> None:
-    arrays = {"x": state.x, "v": state.v, "m": state.m, "is_wall": state.is_wall, "id": state.id,
-              "t": np.array(state.t), "step": np.array(state.step),
+    arrays = {**state.arrays(), "t": np.array(state.t), "step": np.array(state.step),
               "driver": np.array(json.dumps(driver, default=json_default)), "run_id": np.array(run_id(folder))}
-    if state.a is not None:
-        arrays["a"] = state.a
     arrays.update({ENGINE_PREFIX + k: v for k, v in engine_data.items()})
     arrays["checksum"] = np.array(checksum(arrays))
     write_npz(folder / CHECKPOINT, **arrays)
@@ -138,7 +136,14 @@ def _state(path: Path, a: dict[str, np.ndarray], scene: Scene) -> State:
     if not (0 <= t <= scene.scene.t_end * (1 + 1e-9)) or step < 0:
         raise InputError(path, f"time {t!r} s and step {step} are not those of a run to "
                          f"t_end = {scene.scene.t_end:g} s", "t")
-    return State(x=a["x"], v=a["v"], m=a["m"], is_wall=a["is_wall"], id=a["id"], t=t, step=step, a=a.get("a"))
+    continuity = scene.discretisation.density == "continuity"
+    if continuity != ("rho" in a):
+        raise InputError(path, f"the scene uses {scene.discretisation.density} density, but the checkpoint "
+                         f"{'lacks' if continuity else 'carries'} the evolved density", "rho")
+    if continuity and not np.all(a["rho"] > 0):
+        raise InputError(path, "every density must be > 0", "rho")
+    return State(x=a["x"], v=a["v"], m=a["m"], is_wall=a["is_wall"], id=a["id"], t=t, step=step, a=a.get("a"),
+                 rho=a.get("rho"))
 
 
 def _driver(path: Path, text: np.ndarray, state: State) -> dict:

@@ -1,8 +1,20 @@
 """Global diagnostics of a state: energies, momentum, velocity and density extremes.
 
 Energies are sums over fluid particles: kinetic 1/2 m |v|^2, gravitational -m g . x, and the
-internal energy of the Tait EOS, e(rho) = integral p/rho^2 drho with e(rho0) = 0:
-e = k [rho^(gamma-1) / ((gamma-1) rho0^gamma) + 1/rho] - k gamma / ((gamma-1) rho0)  (docs/physics.md).
+internal energy of the pressure the particles actually feel, e(rho) = integral_rho0^rho p/rho'^2 drho'.
+For the Tait EOS e = k [rho^(gamma-1) / ((gamma-1) rho0^gamma) + 1/rho] - k gamma / ((gamma-1) rho0)
+(docs/physics.md); with ``clamp_negative`` p is 0 below the density rho_c where the Tait law crosses
+zero (rho0 without background pressure), so e is constant there: e(rho) = e_Tait(max(rho, rho_c)). An
+isolated free-surface particle with a summation density of 0.3 rho0 is charged nothing, as it feels
+no pressure.
+
+The density error is taken over the interior, defined by kernel completeness: a fluid particle whose
+kernel is filled by the rest volumes of its neighbours, S_i = sum_j (m_j / rho0) W_ij >= SURFACE_FILL
+(fluid and walls, self included: positions and masses only), has a full kernel; the others are
+free-surface particles, counted and reported apart. (With summation density S_i is rho_i / rho0 by
+construction, so there the split is the summation deficit itself; with continuity density it is
+independent of the evolved density. A Shepard sum with V_j = m_j / rho_j would not do: it is 1 in an
+isolated cluster whose densities are all low.)
 """
 
 from __future__ import annotations
@@ -20,10 +32,31 @@ def tait_internal_energy(rho: np.ndarray, rho0: float, k: float, gamma: float,
     return e + background * (1.0 / rho0 - 1.0 / rho)
 
 
-def diagnostics(scene: Scene, state: State, rho: np.ndarray, p: np.ndarray) -> dict[str, float | list]:
-    """The figures recorded at every output (plain floats, ready for JSON)."""
+SURFACE_FILL = 0.95  # a kernel completeness below this: the particle's kernel is cut by a free surface
+
+
+def clamp_density(scene: Scene) -> float:
+    """rho_c, where k ((rho/rho0)^gamma - 1) + p_b = 0: below it a clamped pressure is 0 [kg/m^3]."""
+    pressure = scene.effects.pressure
+    ratio = 1.0 - pressure.background / scene.k
+    return scene.fluid.rho0 * ratio ** (1.0 / pressure.gamma) if ratio > 0 else 0.0
+
+
+def internal_energy(scene: Scene, rho: np.ndarray) -> np.ndarray:
+    """Specific internal energy e(rho) of the pressure as the engines compute it (clamp included)."""
+    pressure = scene.effects.pressure
+    if pressure.clamp_negative:
+        rho = np.maximum(rho, clamp_density(scene))
+    return tait_internal_energy(rho, scene.fluid.rho0, scene.k, pressure.gamma, pressure.background)
+
+
+def diagnostics(scene: Scene, state: State, rho: np.ndarray, p: np.ndarray,
+                fill: np.ndarray | None = None) -> dict[str, float | list]:
+    """The figures recorded at every output (plain floats, ready for JSON); ``fill``, the kernel
+    completeness S_i, splits the fluid into interior and free-surface particles (all interior without it)."""
     f = state.fluid
     m, v, x, rho_f = state.m[f], state.v[f], state.x[f], rho[f]
+    interior = np.ones(len(rho_f), bool) if fill is None else fill[f] >= SURFACE_FILL
     speed = np.linalg.norm(v, axis=1)
     kinetic = 0.5 * float(np.sum(m * speed**2))
     g = scene.effects.gravity
@@ -31,9 +64,9 @@ def diagnostics(scene: Scene, state: State, rho: np.ndarray, p: np.ndarray) -> d
     pressure = scene.effects.pressure
     internal = 0.0
     if pressure is not None:
-        internal = float(np.sum(m * tait_internal_energy(rho_f, scene.fluid.rho0, scene.k,
-                                                          pressure.gamma, pressure.background)))
+        internal = float(np.sum(m * internal_energy(scene, rho_f)))
     rho0 = scene.fluid.rho0
+    error = np.abs(rho_f / rho0 - 1.0)
     return {
         "t": float(state.t), "step": int(state.step),
         "kinetic": kinetic, "gravitational": gravitational, "internal": internal,
@@ -41,7 +74,9 @@ def diagnostics(scene: Scene, state: State, rho: np.ndarray, p: np.ndarray) -> d
         "momentum": (m[:, None] * v).sum(axis=0).tolist(),
         "max_speed": float(speed.max()) if len(speed) else 0.0,
         "rho_min": float(rho_f.min()), "rho_max": float(rho_f.max()),
-        "max_density_error": float(np.max(np.abs(rho_f / rho0 - 1.0))),
+        "max_density_error": float(np.max(error, where=interior, initial=0.0)),
+        "surface_particles": int(np.count_nonzero(~interior)),
+        "max_density_error_surface": float(np.max(error, where=~interior, initial=0.0)),
         "p_min": float(p[f].min()), "p_max": float(p[f].max()),
     }
 

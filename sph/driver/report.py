@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from sph.core.scene import Scene, scene_table
+from sph.driver.diagnostics import SURFACE_FILL
 from sph.driver.environment import environment
 from sph.driver.output import atomic_path, write_json, write_text
 from sph.driver.plotting import pyplot
@@ -34,10 +35,16 @@ def what_ran(scene: Scene, engine: str) -> str:
     effects = scene.effects.active
     walls = f"{scene.walls.model} walls" if scene.walls is not None else "no walls"
     periodic = [a for a, p in zip("xyz", scene.periodic) if p]
-    return (f"- engine: **{engine}**; kernel: **{disc.kernel}** (h/dx = {disc.h_over_dx:g}); "
-            f"formulation: **{disc.formulation}**; integrator: **{scene.time.integrator}**\n"
-            f"- active effects: **{', '.join(effects) if effects else 'none'}**; {walls}; "
-            f"periodic axes: {', '.join(periodic) if periodic else 'none'}\n")
+    lines = (f"- engine: **{engine}**; kernel: **{disc.kernel}** (h/dx = {disc.h_over_dx:g}); "
+             f"formulation: **{disc.formulation}**; density: **{disc.density}**; "
+             f"integrator: **{scene.time.integrator}**\n"
+             f"- active effects: **{', '.join(effects) if effects else 'none'}**; {walls}; "
+             f"periodic axes: {', '.join(periodic) if periodic else 'none'}\n")
+    start = scene.effects.damped_start
+    if start is not None:
+        lines += (f"- **damped start** ({start.model.replace('_', ' ')}) until t = {start.duration:g} s: the "
+                  f"forces before it are not the scene's; read figures after it\n")
+    return lines
 
 
 def parameter_table(scene: Scene) -> str:
@@ -67,8 +74,11 @@ def plot_run(result: RunResult, figures: Path) -> list[str]:
             ax[0].plot(d["t"], d[key] - d[key][0], label=key.replace("_", " "))
     ax[0].set(xlabel="t [s]", ylabel="E(t) - E(0) [J per unit depth^(3-d)]", title="energy change")
     ax[0].legend(fontsize=8)
-    ax[1].plot(d["t"], d["max_density_error"], label="max |rho/rho0 - 1|")
-    ax[1].set(xlabel="t [s]", ylabel="max |rho/rho0 - 1|", title="density variation")
+    ax[1].plot(d["t"], d["max_density_error"], label="max |rho/rho0 - 1|, interior")
+    if np.any(d["surface_particles"]):
+        ax[1].plot(d["t"], d["max_density_error_surface"], "C0:", label="free-surface particles")
+    ax[1].legend(fontsize=8, loc="upper left")
+    ax[1].set(xlabel="t [s]", ylabel="max |rho/rho0 - 1|", title=f"density variation (interior: S_i >= {SURFACE_FILL:g})")
     ax2 = ax[1].twinx()
     ax2.plot(d["t"], d["max_speed"], "C1--", label="max |v|")
     ax2.set_ylabel("max |v| [m/s]")
@@ -109,7 +119,50 @@ def plot_run(result: RunResult, figures: Path) -> list[str]:
         _save(fig, figures / "pressure_depth.png")
         plt.close(fig)
         names.append("pressure_depth.png")
+    if result.probes:
+        names.append(plot_probes(result, figures))
     return names
+
+
+def plot_probes(result: RunResult, figures: Path) -> str:
+    """Every probe's series against time, one panel per quantity (p, speed, rho), raw samples."""
+    plt = pyplot()
+    panels = [("p", "p [Pa]"), ("speed", "|v| [m/s]"), ("rho", "rho [kg/m^3]")]
+    present = [(key, label) for key, label in panels
+               if any(key in series or (key == "speed" and "vx" in series) for series in result.probes.values())]
+    fig, axes = plt.subplots(len(present), 1, figsize=(8, 2.4 * len(present)), sharex=True, squeeze=False)
+    for ax, (key, label) in zip(axes[:, 0], present):
+        for name, series in result.probes.items():
+            if key == "speed" and "vx" in series:
+                values = np.sqrt(sum(series[c] ** 2 for c in ("vx", "vy", "vz") if c in series))
+            elif key in series:
+                values = series[key]
+            else:
+                continue
+            ax.plot(series["t"], values, lw=0.8, label=name)
+        ax.set_ylabel(label)
+        ax.legend(fontsize=7)
+    axes[-1, 0].set_xlabel("t [s]")
+    axes[0, 0].set_title(f"{result.scene.scene.name}: probes (Shepard interpolation, not smoothed)")
+    fig.tight_layout()
+    _save(fig, figures / "probes.png")
+    plt.close(fig)
+    return "probes.png"
+
+
+def probe_lines(result: RunResult) -> list[str]:
+    """The report's probe table: where each sampled, how often, and each field's range and peak."""
+    summary = result.summary.get("probes")
+    if not summary:
+        return []
+    rows = ["\n## Probes\n", "Shepard-interpolated fluid fields at fixed points (`probes/NAME.csv`, raw samples).\n",
+            "| probe | point [m] | samples | field | min | max | mean | t of max [s] |", "|---|---|---|---|---|---|---|---|"]
+    for name, figures in summary.items():
+        for column, f in figures.items():
+            if isinstance(f, dict):
+                rows.append(f"| {name} | {figures['point']} | {figures['samples']} | {column} | {f['min']:.6g} | "
+                            f"{f['max']:.6g} | {f['mean']:.6g} | {f['t_of_max']:.6g} |")
+    return rows
 
 
 def environment_lines(env: dict) -> list[str]:
@@ -153,7 +206,8 @@ def write_run_report(result: RunResult) -> None:
              "\n## Result at the end\n",
              "| figure | value |", "|---|---|"]
     for key in ("t", "kinetic", "gravitational", "internal", "total_energy", "max_speed",
-                "rho_min", "rho_max", "max_density_error", "p_min", "p_max"):
+                "rho_min", "rho_max", "max_density_error", "surface_particles", "max_density_error_surface",
+                "p_min", "p_max"):
         lines.append(f"| {key} | {last[key]:.6g} |")
     lines.append(f"| momentum | {', '.join(f'{c:.3e}' for c in last['momentum'])} |")
     hydro = s.get("hydrostatic")
@@ -165,6 +219,7 @@ def write_run_report(result: RunResult) -> None:
                   f"{hydro['from_t']:.4g} s (second half of the run); *_spread is max - min over them.\n",
                   "| figure | value |", "|---|---|"]
         lines += [f"| {k} | {v:.6g} |" for k, v in hydro.items()]
+    lines += probe_lines(result)
     lines += ["\n## Figures\n"] + [f"![{n}](figures/{n})\n" for n in figures]
     lines += ["\n## Every parameter as used\n", parameter_table(scene)]
     env = environment()

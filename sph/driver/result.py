@@ -51,6 +51,7 @@ class RunResult:
     status: str = "complete"  # or "diverged" (the watchdog stopped it), "interrupted" (a signal)
     failure: Failure | None = None
     summary: dict = field(default_factory=dict)
+    probes: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)  # name -> column -> series
 
     @property
     def diagnostics(self) -> dict[str, np.ndarray]:

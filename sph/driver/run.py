@@ -30,6 +30,7 @@ from sph.driver.diagnostics import diagnostics, hydrostatic_check
 from sph.driver.engines import make_engine
 from sph.driver.output import check_free_space, new_run_folder, write_npz, write_pvd, write_vti, write_vtu
 from sph.driver.preflight import grid_count, grid_geometry, preflight
+from sph.driver.probes import Probes
 from sph.driver.report import write_run_report
 from sph.driver.result import RunResult, Snapshot
 from sph.driver.watchdog import Failure, check_state, check_time_step, likely_cause
@@ -107,6 +108,7 @@ def simulate(scene: Scene, engine: str = "reference", out: str | Path | None = N
                 raise
         run = Run(scene, engine, eng, state, folder, keep_snapshots, stop)
         try:
+            run.probes.sample(eng, state)
             run.record()
         except KeyboardInterrupt:  # a second Ctrl-C before the first step
             raise RunInterrupted(f"{scene.scene.name}: stopped by a second Ctrl-C before the first step; "
@@ -144,6 +146,11 @@ def resume(folder: str | Path, t_end: float | None = None, progress: bool = Fals
         run.dt_first = cp.driver["dt_first"]
         run.wall_before = cp.driver["wall_time"]
         run.checkpointed = cp.state.step
+        if run.probes:
+            try:
+                run.probes.restore(cp.driver.get("probes", {}))
+            except ValueError as e:
+                raise InputError(folder / CHECKPOINT, str(e), "driver") from None
         return run.advance(progress)
 
 
@@ -196,12 +203,13 @@ class Run:
         self.wall_before = 0.0      # wall time spent before a resume
         self.checkpointed: int | None = None  # step of the last checkpoint written
         self.good: State | None = None        # the state before the current step (the watchdog's)
+        self.probes = Probes(scene)           # [[output.probe]]: sample times and series
 
     def record(self) -> None:
         """Diagnostics (and a snapshot) at the current state."""
         scene, state = self.scene, self.state
         ev = self.eng.evaluate(state)
-        rec = diagnostics(scene, state, ev.rho, ev.p)
+        rec = diagnostics(scene, state, ev.rho, ev.p, ev.fill)
         hydro = hydrostatic_check(scene, state, ev.p) if scene.output.hydrostatic_check else None
         if hydro is not None:
             rec.update({f"hydrostatic_{k}": v for k, v in hydro.items()})
@@ -214,10 +222,13 @@ class Run:
         if self.folder is not None:
             write_snapshot(self.folder, scene, self.eng, state, snap, len(self.records) - 1)
             write_collections(self.folder, scene.output.formats, [r["t"] for r in self.records])
+            self.probes.write(self.folder)
 
     def checkpoint(self) -> None:
         driver = {"engine": self.engine, "next_output": self.next_output, "dt_first": self.dt_first,
                   "wall_time": self.wall_before + time.perf_counter() - self.start, "records": self.records}
+        if self.probes:
+            driver["probes"] = self.probes.state()
         save_checkpoint(self.folder, self.state, self.eng.checkpoint_data(), driver)
         self.checkpointed = self.state.step
 
@@ -241,7 +252,8 @@ class Run:
                     self.stopped(f"interrupted by {stop[0]}" + (" before the first step" if state.step == 0 else ""))
                 dt = time_step(scene, state)
                 self.dt_first = self.dt_first or dt
-                self.take_step(dt, t_end)
+                self.take_step(land_on(dt, self.probes.next_time() - state.t), t_end)
+                self.probes.sample(self.eng, state)
                 bar.update(state.t - bar.n)
                 if state.step % 20 == 0:
                     rate = (state.step - steps_before) / (time.perf_counter() - self.start)
@@ -336,11 +348,24 @@ class Run:
             "ns_per_particle_step": 1e9 * wall / max(1, state.step) / state.n,
             "particles": state.n, "fluid_particles": state.n_fluid,
         }
+        if self.probes:
+            result.probes = self.probes.arrays()
+            result.summary["probes"] = self.probes.summary()
+            if self.folder is not None:
+                self.probes.write(self.folder)
         if "hydrostatic_bottom_pressure" in self.records[-1]:
             result.summary["hydrostatic"] = settled_average(self.records, self.scene.scene.t_end)
         if self.folder is not None:
             write_run_report(result)
         return result
+
+
+def land_on(dt: float, gap: float) -> float:
+    """The step that lands on a sample time ``gap`` ahead: dt while two or more steps remain, then the
+    gap in two equal steps (or one), so that no step is shortened to a sliver."""
+    if not gap > 0 or gap >= 2 * dt:
+        return dt
+    return gap / math.ceil(gap / dt - 1e-9)
 
 
 def snapshot(state: State, ev) -> Snapshot:

@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import sph
 from sph.core.files import read_toml
+from sph.core.scene import Scene
 from sph.verification.case import SCENES, Check, Context, Outcome, markdown_table
+from sph.verification.covering import pairwise
 from sph.verification.crosscheck import RTOL_EVALUATION, RTOL_POSITIONS, crosscheck
 
 NAME = "crosscheck"
@@ -17,7 +19,10 @@ WHAT = ("On every shipped scene, and on two variants that run the lecture formul
         "scale rho0, k, k/(rho0 h) where the field is zero up to round-off); after 50 steps of each engine "
         "the positions, matched by particle id, agree to 1e-8 of the domain size. The engines share no "
         "physics code, so this is an independent check of both. The quick profile takes lecture_3d at "
-        "dx = 0.05 m (0.4 m deep, periodic), the others at their own dx.")
+        "dx = 0.05 m (0.4 m deep, periodic), the others at their own dx. The remedies (density method, "
+        "density diffusion, kernel correction, damped start) are swept pairwise with the wall model and the integrator on the "
+        "dam break (a covering design: every two choices meet in some row), with d rho/dt in the evaluation "
+        "and the evolved density after 50 steps to 1e-8 of rho0.")
 
 
 # The shipped physical scenes use the monaghan formulation; these variants put the lecture's own
@@ -41,6 +46,51 @@ QUICK = {
 }
 
 
+# The remedy flags and the choices they interact with, swept pairwise on the dam break (moving fluid,
+# gravity, walls) rather than as a full product; a row the scene validation refuses is not drawn.
+REMEDY_FACTORS = {
+    "discretisation.density": ("summation", "continuity"),
+    "effects.density_diffusion": (None, "molteni", "fourtakas"),
+    "effects.kernel_correction": (None, "bonet_lok"),
+    "effects.damped_start": (None, "gravity_ramp", "velocity"),
+    "walls.model": ("dummy", "adami"),
+    "time.integrator": ("symplectic_euler", "leapfrog", "explicit_euler"),
+}
+REMEDY_BASE = "dam_break_2d.toml"
+REMEDY_DX = {True: "0.125", False: "0.0625"}  # quick: a/dx = 8 (318 particles), else the shipped dx
+
+
+def remedy_allowed(row: dict) -> bool:
+    """Diffusion acts on the continuity equation's density only (as the scene validation says)."""
+    return row["effects.density_diffusion"] is None or row["discretisation.density"] == "continuity"
+
+
+def remedy_rows() -> list[dict]:
+    return pairwise(REMEDY_FACTORS, remedy_allowed)
+
+
+def remedy_scene(row: dict, quick: bool = False) -> Scene:
+    """The dam break with one row of the remedy sweep (a gravity ramp of 50 steps' time, so that the
+    cross-check's steps go through it and past it)."""
+    overrides = {"discretisation.dx": REMEDY_DX[quick]}
+    for key, level in row.items():
+        if key == "effects.density_diffusion" and level is not None:
+            overrides[key] = f'{{model="{level}", delta=0.1}}'
+        elif key == "effects.kernel_correction" and level is not None:
+            overrides[key] = f'{{model="{level}"}}'
+        elif key == "effects.damped_start" and level is not None:
+            rate = ", rate=50.0" if level == "velocity" else ""
+            overrides[key] = f'{{model="{level}", duration=0.01{rate}}}'
+        elif level is not None:
+            overrides[key] = f'"{level}"'
+    return sph.load_scene(SCENES / REMEDY_BASE, overrides)
+
+
+def remedy_name(row: dict) -> str:
+    short = [str(level) for level in row.values() if level is not None]
+    return "dam_break_2d+" + "+".join(short)
+
+
 def _cases(quick: bool = False):
     """(name, scene) for every shipped scene (in the quick profile, QUICK's at a coarser dx) and every
     variant (a shipped scene with keys replaced)."""
@@ -55,16 +105,23 @@ def _cases(quick: bool = False):
                 node = node[part]
             node[leaf] = value
         yield name, sph.parse_scene(table)
+    for row in remedy_rows():
+        yield remedy_name(row), remedy_scene(row, quick)
 
 
 def run(ctx: Context) -> Outcome:
     checks, rows, metrics = [], [], {}
     for name, scene in _cases(ctx.quick):
         r = crosscheck(scene)
-        worst = max(r.rho, r.p, r.a)
-        checks.append(Check(f"{name}_evaluation", worst, RTOL_EVALUATION, note="max over rho, p, a"))
+        continuity = scene.discretisation.density == "continuity"
+        checks.append(Check(f"{name}_evaluation", r.evaluation, RTOL_EVALUATION,
+                            note="max over rho, p, a" + (", d rho/dt" if continuity else "")))
         checks.append(Check(f"{name}_positions_50_steps", r.positions, RTOL_POSITIONS))
-        rows.append([name, r.particles, r.rho, r.p, r.a, r.positions])
+        if continuity:
+            checks.append(Check(f"{name}_density_50_steps", r.density, RTOL_POSITIONS, note="of rho0"))
+        rows.append([name, r.particles, r.rho, r.p, r.a, r.drho if continuity else "-", r.positions,
+                     r.density if continuity else "-"])
         metrics[name] = r.as_dict()
-    table = markdown_table(["scene", "N", "rho", "p", "a", "positions after 50 steps"], rows)
+    table = markdown_table(["scene", "N", "rho", "p", "a", "d rho/dt", "positions after 50 steps",
+                            "density after 50 steps"], rows)
     return Outcome(checks=checks, table=table, metrics=metrics)

@@ -1,0 +1,78 @@
+"""Continuity density for the fast engine: d rho_i/dt from the continuity equation, with the
+scene's density diffusion (delta-SPH), as one gather loop over the neighbour list (docs/physics.md,
+remedies). Compiled only for scenes with ``discretisation.density = "continuity"``."""
+
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+import numba
+from numba import prange
+
+from sph.fast.flags import FASTMATH, FOURTAKAS, MOLTENI, Flags
+from sph.fast.geometry import components, separation
+from sph.fast.kernels import shape
+
+
+@numba.njit(cache=True, inline="always")
+def continuity_rate(m_j, v_dot_x, dW_r):
+    """m_j v_ij . gradW_ij = m_j (v_ij . x_ij) W'/r: one term of d rho_i/dt (Monaghan 1992, eq. 2.17)."""
+    return m_j * v_dot_x * dW_r
+
+
+@numba.njit(cache=True, inline="always")
+def diffusion_molteni(rho_i, rho_j, V_j, dW_r):
+    """psi_ij . gradW_ij V_j = -2 (rho_j - rho_i) W'/r V_j: one term of Molteni & Colagrossi's (2009)
+    D_i / (delta h c0), psi_ij = 2 (rho_j - rho_i) x_ji / r^2."""
+    return -2.0 * (rho_j - rho_i) * dW_r * V_j
+
+
+@numba.njit(cache=True, inline="always")
+def diffusion_fourtakas(rho_i, rho_j, V_j, dW_r, g_dot_x, rho0, k, inv_gamma):
+    """Molteni's term with rho_j - rho_i less rho^H_ij = rho0 ((1 + rho0 (-g . x_ij)/k)^(1/gamma) - 1),
+    its hydrostatic part (Fourtakas et al. 2019, eqs. 15-17)."""
+    hydrostatic = rho0 * ((1.0 + rho0 * -g_dot_x / k) ** inv_gamma - 1.0)
+    return -2.0 * (rho_j - rho_i - hydrostatic) * dW_r * V_j
+
+
+def compile_continuity(flags: Flags) -> Callable:
+    """The continuity pass for one set of flags."""
+    KERNEL, DIM = flags.kernel, flags.dim
+    PX, PY, PZ = flags.periodic
+    DIFFUSION, ADAMI = flags.diffusion, flags.adami
+
+    @numba.njit(cache=True, parallel=True, fastmath=FASTMATH)
+    def continuity(x, v, m, rho, V, is_wall, offsets, neighbours, box, g, params, drho):
+        """d rho_i/dt = sum_j m_j v_ij . gradW_ij + delta h c0 sum_{j fluid} psi_ij . gradW_ij V_j for
+        every particle (walls at rest; the diffusion between fluid particles only); 0 for Adami
+        walls, whose density the wall model sets."""
+        h, norm, support2 = params.h, params.norm, params.support2
+        grad_norm = norm / (h * h)  # W'/r = C_d / h^(d+2) * (w'/q)
+        scale = params.delta * h * params.c0
+        rho0, k, inv_gamma = params.rho0, params.k, 1.0 / params.gamma
+        for i in prange(len(m)):
+            if ADAMI and is_wall[i]:
+                drho[i] = 0.0
+                continue
+            rate = 0.0
+            diffusion = 0.0
+            v_i = components(v, i, DIM)
+            for t in range(offsets[i], offsets[i + 1]):
+                j = neighbours[t]
+                d0, d1, d2, r2 = separation(x, i, j, box, DIM, PX, PY, PZ)
+                if r2 >= support2:
+                    continue
+                dW_r = shape(math.sqrt(r2) / h, KERNEL, DIM)[1] * grad_norm
+                v_j = components(v, j, DIM)
+                v_dot_x = (v_i[0] - v_j[0]) * d0 + (v_i[1] - v_j[1]) * d1 + (v_i[2] - v_j[2]) * d2
+                rate += continuity_rate(m[j], v_dot_x, dW_r)
+                if DIFFUSION != 0 and not is_wall[i] and not is_wall[j]:
+                    if DIFFUSION == MOLTENI:
+                        diffusion += diffusion_molteni(rho[i], rho[j], V[j], dW_r)
+                    elif DIFFUSION == FOURTAKAS:
+                        g_dot_x = g[0] * d0 + g[1] * d1 + g[2] * d2
+                        diffusion += diffusion_fourtakas(rho[i], rho[j], V[j], dW_r, g_dot_x, rho0, k, inv_gamma)
+            drho[i] = rate + scale * diffusion if DIFFUSION != 0 else rate
+
+    return continuity
