@@ -40,7 +40,15 @@ SIZES = {2: (1e4, 3e4, 1e5, 3e5, 1e6), 3: (1e4, 3e4, 1e5, 3e5)}
 REFERENCE_SIZES = (1000, 2000, 4096, 8000)
 
 
-VARIANTS = ("default", "no_viscosity", "zero_viscosity")
+# The remedies of docs/physics.md on the same dam break, each timed against the plain "flowing" step.
+REMEDIES = {
+    "continuity": {"discretisation": {"density": "continuity"}},
+    "continuity+fourtakas": {"discretisation": {"density": "continuity"},
+                             "effects": {"density_diffusion": {"model": "fourtakas", "delta": 0.1}}},
+    "kernel_correction": {"effects": {"kernel_correction": {"model": "bonet_lok"}}},
+    "velocity_damping": {"effects": {"damped_start": {"model": "velocity", "duration": 1.0, "rate": 10.0}}},
+}
+VARIANTS = ("default", "no_viscosity", "zero_viscosity", "flowing", *REMEDIES)
 
 
 def dam_break_table(dim: int, variant: str = "default") -> dict:
@@ -53,6 +61,8 @@ def dam_break_table(dim: int, variant: str = "default") -> dict:
         del table["effects"]["viscosity"]
     elif variant == "zero_viscosity":
         table["effects"]["viscosity"]["alpha"] = 0.0
+    for section, changes in REMEDIES.get(variant, {}).items():
+        table[section].update(changes)
     if dim == 3:
         table["scene"].update(name="dam_break_3d", dimension=3)
         table["domain"] = {"lower": [-0.3, -0.3, -0.3], "upper": [4.3, 3.3, 1.3]}
@@ -205,6 +215,13 @@ def bench(dim: int = 2, sizes: tuple[float, ...] | None = None, threads: int | N
     log(f"N = {results['effects']['particles']:,}: no viscosity effect {1e3 * effects['no_viscosity']['step_s']:.2f} ms "
         f"per step, the effect with alpha = 0 {1e3 * effects['zero_viscosity']['step_s']:.2f} ms: "
         f"{100 * results['effects']['saving']:.0f} % saved")
+    flowing = run_worker("fast", dim, n_effects, 2 * steps, env, "flowing")["step_s"]
+    results["remedies"] = {"particles": effects["no_viscosity"]["particles"], "plain_step_s": flowing}
+    for name in REMEDIES:
+        step = run_worker("fast", dim, n_effects, 2 * steps, env, name)["step_s"]
+        results["remedies"][name] = {"step_s": step, "overhead": step / flowing - 1}
+        log(f"  remedy {name:22} {1e3 * step:.2f} ms per step: {100 * (step / flowing - 1):+.0f} % over the plain "
+            f"method ({1e3 * flowing:.2f} ms)")
     big = [r for r in results["fast"] if r["particles"] >= 0.9e4]
     if len(big) >= 2:
         results["scaling_exponent"] = scaling_exponent([r["particles"] for r in big],
@@ -251,6 +268,10 @@ def write_report(results: dict, out: str | Path) -> Path:
              f"{1e3 * results['effects']['no_viscosity_step_s']:.2f} ms, with it and alpha = 0 "
              f"{1e3 * results['effects']['zero_viscosity_step_s']:.2f} ms ({100 * results['effects']['saving']:.0f} % saved; "
              "rebuilds excluded)\n",
+             f"- remedies at N = {results['remedies']['particles']:,} (steps without rebuilds, against the plain step "
+             f"of {1e3 * results['remedies']['plain_step_s']:.2f} ms): " + "; ".join(
+                 f"{name} {100 * r['overhead']:+.0f} %" for name, r in results["remedies"].items()
+                 if isinstance(r, dict)) + "\n",
              "| N | ns per particle-step | without rebuilds | pair interactions/s | peak memory [MB] | bytes/particle |",
              "|---|---|---|---|---|---|"]
     for r in results["fast"]:

@@ -23,7 +23,8 @@ from sph.driver.output import new_run_folder, write_json, write_text
 from sph.driver.report import environment_lines
 from sph.verification.case import Check, Context, Outcome, markdown_table
 
-CASES = ("kernel_identities", "momentum", "energy", "hydrostatic", "crosscheck", "poiseuille", "taylor_green",
+CASES = ("kernel_identities", "momentum", "energy", "hydrostatic", "hydrostatic_settled", "crosscheck", "poiseuille",
+         "taylor_green",
          # the hard cases (issue 5): stable and physical, or stopped with a diagnosis
          "dam_break", "stiff_eos", "coincident", "negative_pressure", "long_hydrostatic", "droplet_impact",
          "random_scenes",

@@ -1,0 +1,141 @@
+"""Hydrostatic column, settled: the pressure of single particles at the last output against the exact
+Tait profile, for the plain method and for the remedies that let the column come to rest.
+
+The ``hydrostatic`` case averages the plain method's standing oscillation over half a run and bins
+the pressure by height; this case asks more: one output, no averaging, every interior particle. The
+plain method (summation density) never settles within its run, and its surface deficit biases the
+whole column. The remedied configuration carries the density by the continuity equation with the
+hydrostatic-consistent density diffusion of Fourtakas et al. (2019), starts in Tait balance, damps
+its start by a velocity damping that is over at t = 1 s (before any figure is taken), and runs at
+h/dx = 2, where the Wendland kernel's lattice gradient error is small.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sph.core.scene import Scene
+from sph.driver.plotting import pyplot
+from sph.driver.result import Snapshot
+from sph.verification.case import SCENES, Check, Context, Outcome, markdown_table, pairwise_orders, save_figure, \
+    timed_simulation
+from sph.verification.cases.hydrostatic import exact_pressure, mass_height
+
+NAME = "hydrostatic_settled"
+TITLE = "Hydrostatic column, settled: single particles at the last output against the exact Tait profile"
+WHAT = ("The shipped columns (2-D, 0.5 m x 1 m, and 3-D, 0.4 x 0.4 x 0.8 m) run to t = 3 s on the fast engine, "
+        "plain (as shipped) and remedied: continuity density with the Fourtakas et al. (2019) density "
+        "diffusion (delta = 0.1), a velocity-damped start (zeta = 100/s fading to 0 at t = 1 s), h/dx = 2 in 2-D "
+        "(1.6 in 3-D, where 2h must leave an interior in a box 8 dx wide). At the last output, for every fluid "
+        "particle more than 2h from the floor, the walls and the surface (at H_mass, the height the fluid's mass "
+        "implies), the relative L2 error of its pressure against the exact Tait profile through H_mass, "
+        "||p - p_exact||_2 / ||p_exact||_2, no binning and no time average; and max |v| / sqrt(g H) over all "
+        "fluid particles. Bounds: 0.5 % (2-D) and 1 % (3-D), max|v| / sqrt(gH) below 1e-3, for the remedied "
+        "runs; the plain runs' figures stand beside them with their wall times. The default and full profiles "
+        "add the 2-D column at H/80 and the observed order between H/40 and H/80.")
+
+T_END = 3.0
+REMEDIES = {"discretisation.density": '"continuity"',
+            "effects.density_diffusion": '{model="fourtakas", delta=0.1}',
+            "effects.damped_start": '{model="velocity", duration=1.0, rate=100.0}'}
+H_OVER_DX = {2: "2.0", 3: "1.6"}
+BOUND_L2 = {2: 0.005, 3: 0.01}
+BOUND_V = 1e-3
+FILES = {2: "hydrostatic_2d.toml", 3: "hydrostatic_3d.toml"}
+
+
+def overrides(dim: int, remedied: bool, dx: float | None = None) -> dict[str, str]:
+    out = {"scene.t_end": repr(T_END), "output.every": "0.5", "output.hydrostatic_check": "false"}
+    if dx is not None:
+        out["discretisation.dx"] = repr(float(dx))
+    if remedied:
+        out.update(REMEDIES)
+        out["discretisation.h_over_dx"] = H_OVER_DX[dim]
+    return out
+
+
+def interior_error(scene: Scene, snap: Snapshot) -> dict[str, float]:
+    """Per-particle pressure error at one output: (L2, max) over the interior, max|v|/sqrt(gH), count."""
+    g_vec = np.asarray(scene.effects.gravity.g, dtype=float)
+    g = float(np.linalg.norm(g_vec))
+    dim, box = scene.dim, scene.walls.container
+    up = dim - 1  # the shipped columns stand along the last axis
+    fluid = ~snap.is_wall
+    x, p, v = snap.x[fluid], snap.p[fluid], snap.v[fluid]
+    area = float(np.prod([box.upper[a] - box.lower[a] for a in range(dim - 1)]))
+    pressure = scene.effects.pressure
+    H = mass_height(float(snap.m[fluid].sum()) / area, scene.fluid.rho0, g, scene.k, pressure.gamma)
+    reach = 2 * scene.discretisation.h
+    height = x[:, up] - box.lower[up]
+    inside = (height > reach) & (height < H - reach)
+    for a in range(dim - 1):
+        inside &= (x[:, a] > box.lower[a] + reach) & (x[:, a] < box.upper[a] - reach)
+    exact = exact_pressure(height[inside], H, scene.fluid.rho0, g, scene.k, pressure.gamma, pressure.background)
+    diff = p[inside] - exact
+    return {"l2": float(np.sqrt(np.sum(diff**2) / np.sum(exact**2))),
+            "max": float(np.max(np.abs(diff)) / (scene.fluid.rho0 * g * H)),
+            "v": float(np.max(np.linalg.norm(v, axis=1)) / np.sqrt(g * H)),
+            "interior": int(inside.sum()), "H_mass": float(H), "t": float(snap.t)}
+
+
+def settle(dim: int, remedied: bool, dx: float | None, engine: str):
+    scene, result, seconds = timed_simulation(SCENES / FILES[dim], overrides(dim, remedied, dx), engine)
+    figures = interior_error(scene, result.snapshots[-1])
+    figures.update(seconds=seconds, particles=result.state.n, steps=result.steps, dx=scene.discretisation.dx,
+                   h_over_dx=scene.discretisation.h_over_dx)
+    return scene, result, figures
+
+
+def plot(ctx: Context, runs: dict) -> str:
+    plt = pyplot()
+    fig, axes = plt.subplots(1, len(runs), figsize=(4.2 * len(runs), 4), squeeze=False)
+    for ax, (tag, (scene, result, figures)) in zip(axes[0], runs.items()):
+        snap = result.snapshots[-1]
+        fluid = ~snap.is_wall
+        up = scene.dim - 1
+        height = snap.x[fluid, up] - scene.walls.container.lower[up]
+        g = float(np.linalg.norm(scene.effects.gravity.g))
+        exact = exact_pressure(height, figures["H_mass"], scene.fluid.rho0, g, scene.k, scene.effects.pressure.gamma)
+        ax.plot((snap.p[fluid] - exact) / (scene.fluid.rho0 * g * figures["H_mass"]), height, ".", ms=2)
+        ax.axvline(0, color="k", lw=0.8)
+        for y in (2 * scene.discretisation.h, figures["H_mass"] - 2 * scene.discretisation.h):
+            ax.axhline(y, color="0.6", ls=":", lw=0.8)
+        ax.set(xlabel="(p - p_exact) / (rho0 g H)", ylabel="height [m]",
+               title=f"{tag}\nL2 {figures['l2']:.2%}, max|v|/sqrt(gH) {figures['v']:.1e}")
+    fig.suptitle(f"pressure error of every fluid particle at t = {T_END:g} s (dotted: 2h from floor and surface)")
+    fig.tight_layout()
+    return save_figure(fig, ctx, "hydrostatic_settled.png")
+
+
+def run(ctx: Context) -> Outcome:
+    plan = [("2d_plain", 2, False, None), ("2d_remedied", 2, True, None)]
+    if not ctx.quick:
+        plan += [("2d_remedied_fine", 2, True, 0.0125), ("3d_plain", 3, False, None), ("3d_remedied", 3, True, None)]
+    runs = {tag: settle(dim, remedied, dx, ctx.engine) for tag, dim, remedied, dx in plan}
+    checks, rows, metrics = [], [], {}
+    for tag, (scene, result, f) in runs.items():
+        metrics[tag] = f
+        rows.append([tag, f["dx"], f["h_over_dx"], f["particles"], f["steps"], f["interior"], f["l2"], f["max"],
+                     f["v"], f["seconds"]])
+        if tag.endswith("remedied") or tag.endswith("remedied_fine"):
+            dim = scene.dim
+            checks.append(Check(f"{tag}_pressure_l2", f["l2"], BOUND_L2[dim],
+                                note=f"{f['interior']} interior particles at t = {f['t']:g} s, one output"))
+            checks.append(Check(f"{tag}_max_speed", f["v"], BOUND_V, note="max |v| / sqrt(g H), all fluid"))
+    for dim in (2, 3):
+        plain, remedied = metrics.get(f"{dim}d_plain"), metrics.get(f"{dim}d_remedied")
+        if plain and remedied:
+            metrics[f"{dim}d_gain"] = {"l2_ratio": plain["l2"] / remedied["l2"],
+                                       "time_ratio": remedied["seconds"] / plain["seconds"]}
+    if "2d_remedied_fine" in metrics:
+        order = pairwise_orders([metrics["2d_remedied"]["dx"], metrics["2d_remedied_fine"]["dx"]],
+                                [metrics["2d_remedied"]["l2"], metrics["2d_remedied_fine"]["l2"]])[0]
+        metrics["2d_remedied_order"] = order
+    table = markdown_table(["run", "dx [m]", "h/dx", "N", "steps", "interior", "L2", "max / (rho0 g H)",
+                            "max|v|/sqrt(gH)", "wall [s]"], rows)
+    notes = " ".join(f"{dim}-D: the remedies cut the L2 error {metrics[f'{dim}d_gain']['l2_ratio']:.3g} times for "
+                     f"{metrics[f'{dim}d_gain']['time_ratio']:.3g} times the wall time."
+                     for dim in (2, 3) if f"{dim}d_gain" in metrics)
+    if "2d_remedied_order" in metrics:
+        notes += f" Remedied 2-D, H/40 -> H/80: observed order {metrics['2d_remedied_order']:.2f}."
+    return Outcome(checks=checks, table=table, figures=[plot(ctx, runs)], metrics=metrics, notes=notes)
