@@ -151,6 +151,9 @@ def lecture_choices(scene: Scene) -> tuple[list[str], list[str]]:
         others.append(f"density {disc.density} (the lecture sums rho_i = sum_j m_j W_ij at every step)")
     if effects.density_diffusion is not None:
         others.append(f"density diffusion {effects.density_diffusion.model} (delta-SPH; {NO_COUNTERPART})")
+    if effects.kernel_correction is not None:
+        others.append(f"kernel correction {effects.kernel_correction.model} of the pressure term (L_i gradW_ij; "
+                      f"the lecture's plain form is printed beside it)")
     if effects.damped_start is not None:
         others.append(f"damped start {effects.damped_start.model} until t = {effects.damped_start.duration:g} s "
                       f"({NO_COUNTERPART})")
@@ -184,7 +187,12 @@ def lecture_counterpart(scene: Scene, term: str) -> tuple[partial | None, str]:
     disc, visc = scene.discretisation, scene.effects.viscosity
     if term == "gravity":
         return None, f"{THE_LECTURES} term"
+    if term == "damped_start":
+        return None, f"{NO_COUNTERPART}: a damping that fades out by effects.damped_start.duration"
     if term == "pressure":
+        if scene.effects.kernel_correction is not None:
+            return partial(forces.pressure_lecture), (f"{THE_LECTURES} averaged form with the plain gradW_ij, "
+                                                      "on the same particles")
         if disc.formulation == "lecture":
             return None, f"{THE_LECTURES} term"
         return partial(forces.pressure_lecture), f"{THE_LECTURES} averaged form on the same particles"

@@ -247,3 +247,18 @@ def test_every_departure_from_the_lecture_is_named():
         assert fragment in text, text
     shipped = lecture_choices(load_scene(ROOT / "scenes" / "lecture_2d.toml"))[1]
     assert [item.split(" (")[0] for item in shipped] == ["walls dummy", "pressure clamped at 0"]  # as shipped
+
+
+def test_explain_takes_the_remedies_apart():
+    """Continuity density, diffusion, kernel correction and a velocity-damped start: the state's rho and
+    d rho/dt by part, the damping as a term, each named as not the lecture's, every check to 1e-10."""
+    e = explain(ROOT / "scenes" / "hydrostatic_2d.toml", particles=40, step=2, overrides={
+        "discretisation.density": '"continuity"', "effects.density_diffusion": '{model="fourtakas"}',
+        "effects.kernel_correction": "{}", "effects.damped_start": '{model="velocity", duration=0.2, rate=10.0}'})
+    assert e.passed, e.checks
+    assert e.rho_state is not None and set(e.drho) == {"continuity", "diffusion (fourtakas)"}
+    assert "damped_start" in e.terms
+    text = render(e)
+    for phrase in ("density continuity", "density diffusion fourtakas", "kernel correction bonet_lok",
+                   "damped start velocity", "rho_i^(n+1) = rho_i^n + dt (d rho/dt)_i(x^n, v^(n+1))"):
+        assert phrase in text, phrase
