@@ -62,9 +62,8 @@ class FastEngine:
         self.support = scene.discretisation.support
         gravity = scene.effects.gravity
         self.g = _pad3(gravity.g if gravity else ())
-        start = scene.effects.damped_start
-        self.ramp = start.duration if start is not None and start.model == "gravity_ramp" else None
-        self.damping = start if start is not None and start.model == "velocity" else None
+        self.ramp = scene.effects.gravity_ramp  # the gravity ramp's duration T, or None
+        self.damping = scene.effects.velocity_damping
         self.lower = np.array(scene.domain.lower, dtype=float)
         self.upper = np.array(scene.domain.upper, dtype=float)
         self.box = _pad3(np.where(scene.periodic, self.upper - self.lower, 0.0))

@@ -74,7 +74,7 @@ def flags_for(scene: Scene) -> Flags:
                  clamp=bool(pressure and pressure.clamp_negative),
                  continuity=scene.discretisation.density == "continuity",
                  diffusion=DIFFUSION_CODES[diffusion.model if diffusion else None],
-                 damping=effects.damped_start is not None and effects.damped_start.model == "velocity",
+                 damping=effects.velocity_damping is not None,
                  correction=effects.kernel_correction is not None and pressure is not None)
 
 

@@ -9,7 +9,7 @@ Methods Appl. Mech. Engrg. 180, 97, eq. 35) correct it by the matrix
 and use L_i gradW_ij in place of gradW_ij. Where the kernel is nearly empty (|det M_i| below
 registry.CORRECTION_MIN_DET: a splash, a lone particle) the inverse is not trusted and L_i = I.
 The corrected pair terms are no longer antisymmetric, so momentum is conserved only to the size of
-the correction (docs/physics.md, remedies; the kernel_correction case measures it).
+the correction (docs/physics.md, remedies).
 """
 
 from __future__ import annotations

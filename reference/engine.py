@@ -87,10 +87,10 @@ def viscosity_term(viscosity: Viscosity, formulation: str, c0: float, h: float) 
 def force_terms(scene: Scene) -> list[Term]:
     """The scene's force terms, in the order of lecture step 3 (gravity, pressure, viscosity)."""
     effects, disc = scene.effects, scene.discretisation
-    start = effects.damped_start
+    start = effects.velocity_damping
     terms = []
     if effects.gravity is not None:
-        ramp = start.duration if start is not None and start.model == "gravity_ramp" else None
+        ramp = effects.gravity_ramp
         formula = "f_i = rho_i g, so a_i = g (lecture step 3, first term)" + (
             f"; during the damped start g ramps up over {ramp:g} s (Adami et al. 2012)." if ramp else ".")
         terms.append(Term("gravity", formula, partial(forces.gravity, g=np.asarray(effects.gravity.g, dtype=float),
@@ -99,7 +99,7 @@ def force_terms(scene: Scene) -> list[Term]:
         terms.append(pressure_term(disc.formulation, effects.kernel_correction is not None))
     if effects.viscosity is not None:
         terms.append(viscosity_term(effects.viscosity, disc.formulation, scene.c0, disc.h))
-    if start is not None and start.model == "velocity":
+    if start is not None:
         terms.append(Term("damped_start", f"a_i = -zeta(t) v_i, zeta = {start.rate:g}/s x (1 + cos(pi t/T))/2 until "
                           f"T = {start.duration:g} s (the damped start).",
                           partial(forces.velocity_damping, rate=start.rate, duration=start.duration), pairwise=False))
@@ -126,9 +126,7 @@ class ReferenceEngine:
         self.lower = np.array(scene.domain.lower, dtype=float)
         g = scene.effects.gravity
         self.g = np.asarray(g.g, dtype=float) if g is not None else np.zeros(scene.dim)
-        start = scene.effects.damped_start
-        ramped = start is not None and start.model == "gravity_ramp"
-        self.ramp = start.duration if ramped else None  # the gravity ramp's duration T
+        self.ramp = scene.effects.gravity_ramp  # the gravity ramp's duration T, or None
         self.continuity = disc.density == "continuity"
         self.last_rho: np.ndarray | None = None  # density of the latest acceleration, in state order
 
@@ -208,15 +206,12 @@ class ReferenceEngine:
     def accelerations(self, pairs: Pairs, fields: Fields) -> dict[str, np.ndarray]:
         """Lecture step 3: every force term's acceleration of every particle [m/s^2], by term name.
 
-        With kernel correction the pressure term takes L_i gradW_ij (reference/correction.py), L_i
-        from all of the particle's pairs; ``pairs`` may be a subset (sph explain's pieces)."""
-        corrected = None
-        if self.scene.effects.kernel_correction is not None and any(t.name == "pressure" for t in self.terms):
-            L = fields.L if fields.L is not None else np.broadcast_to(np.eye(pairs.dx.shape[1]),
-                                                                      (pairs.n,) + (pairs.dx.shape[1],) * 2)
-            corrected = corrected_pairs(pairs, L)
-        return {term.name: term.function(corrected if corrected is not None and term.name == "pressure" else pairs,
-                                         fields) for term in self.terms}
+        Where ``fields`` carries correction matrices (``ReferenceEngine.fields`` sets them when the scene
+        corrects the kernel) the pressure term takes L_i gradW_ij (reference/correction.py), L_i from all of the
+        particle's pairs; ``pairs`` may be a subset (sph explain's pieces)."""
+        corrected = corrected_pairs(pairs, fields.L) if fields.L is not None else pairs
+        return {term.name: term.function(corrected if term.name == "pressure" else pairs, fields)
+                for term in self.terms}
 
     def evaluate(self, state: State) -> Evaluation:
         """Lecture steps 1-3 at the state's x and v. Pure: the state is not changed."""

@@ -250,6 +250,18 @@ class Effects:
                                             "absent: full forces from t = 0")
 
     @property
+    def gravity_ramp(self) -> float | None:
+        """The duration T of a gravity-ramp start, None without one."""
+        start = self.damped_start
+        return start.duration if start is not None and start.model == "gravity_ramp" else None
+
+    @property
+    def velocity_damping(self) -> DampedStart | None:
+        """The velocity-damping start, None without one."""
+        start = self.damped_start
+        return start if start is not None and start.model == "velocity" else None
+
+    @property
     def active(self) -> tuple[str, ...]:
         """The names of the effects the scene switches on, in the order they are computed."""
         return tuple(n for n in registry.EFFECTS if getattr(self, n) is not None)

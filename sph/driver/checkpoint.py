@@ -1,10 +1,10 @@
 """Checkpoints: everything a run needs to continue bit for bit, in one atomically written file.
 
 ``checkpoint.npz`` in the run folder holds the State (x, v, m, is_wall, id, a, t, step, and rho
-with continuity density) in its current particle order, the engine's own cached data (the fast engine's neighbour list is rebuilt
-from the positions it was built at, so a resumed run sums pairs in the same order), and the
-driver's loop state (next output time, first dt, the diagnostics recorded so far) as JSON.
-The scene as used is beside it in ``scene.json``, and ``run.json`` holds the run's id.
+with continuity density) in its current particle order, the engine's own cached data (the fast
+engine's neighbour list is rebuilt from the positions it was built at, so a resumed run sums pairs
+in the same order), and the driver's loop state (next output time, first dt, the diagnostics
+recorded so far) as JSON. The scene as used is beside it in ``scene.json``, and ``run.json`` holds the run's id.
 
 A checkpoint carries that id and a SHA-256 over all its arrays: ``sph run --resume`` takes it
 only if it belongs to the folder's run and is whole, and checks every array (finite, lengths that

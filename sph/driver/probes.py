@@ -110,10 +110,14 @@ class Probes:
         return {"next": self.next, "samples": self.samples}
 
     def restore(self, data: dict) -> None:
-        if len(data.get("next", ())) != len(self.points) or len(data.get("samples", ())) != len(self.points):
-            raise ValueError("the checkpoint's probe series do not match the scene's probes")
-        self.next = [float(t) for t in data["next"]]
-        self.samples = [[[float(c) for c in row] for row in series] for series in data["samples"]]
+        """Take back what ``state`` gave; ValueError if it does not fit the scene's probes."""
+        try:
+            if len(data["next"]) != len(self.points) or len(data["samples"]) != len(self.points):
+                raise ValueError
+            self.next = [float(t) for t in data["next"]]
+            self.samples = [[[float(c) for c in row] for row in series] for series in data["samples"]]
+        except (KeyError, TypeError, ValueError):
+            raise ValueError("the checkpoint's probe series are missing or do not match the scene's probes") from None
 
     def write(self, folder: Path) -> list[Path]:
         """probes/NAME.csv for every probe, each rewritten whole (atomically) from the samples so far."""
