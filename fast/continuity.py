@@ -43,10 +43,10 @@ def compile_continuity(flags: Flags) -> Callable:
     DIFFUSION, ADAMI = flags.diffusion, flags.adami
 
     @numba.njit(cache=True, parallel=True, fastmath=FASTMATH)
-    def continuity(x, v, m, rho, V, is_wall, offsets, neighbours, box, g, params, drho):
+    def continuity(x, v, m, rho, V, is_wall, offsets, neighbours, box, g, params, drho, D):
         """d rho_i/dt = sum_j m_j v_ij . gradW_ij + delta h c0 sum_{j fluid} psi_ij . gradW_ij V_j for
         every particle (walls at rest; the diffusion between fluid particles only); 0 for Adami
-        walls, whose density the wall model sets."""
+        walls, whose density the wall model sets. With diffusion ``D`` gets its term D_i alone."""
         h, norm, support2 = params.h, params.norm, params.support2
         grad_norm = norm / (h * h)  # W'/r = C_d / h^(d+2) * (w'/q)
         scale = params.delta * h * params.c0
@@ -54,6 +54,8 @@ def compile_continuity(flags: Flags) -> Callable:
         for i in prange(len(m)):
             if ADAMI and is_wall[i]:
                 drho[i] = 0.0
+                if DIFFUSION != 0:
+                    D[i] = 0.0
                 continue
             rate = 0.0
             diffusion = 0.0
@@ -73,6 +75,10 @@ def compile_continuity(flags: Flags) -> Callable:
                     elif DIFFUSION == FOURTAKAS:
                         g_dot_x = g[0] * d0 + g[1] * d1 + g[2] * d2
                         diffusion += diffusion_fourtakas(rho[i], rho[j], V[j], dW_r, g_dot_x, rho0, k, inv_gamma)
-            drho[i] = rate + scale * diffusion if DIFFUSION != 0 else rate
+            if DIFFUSION != 0:
+                D[i] = scale * diffusion
+                drho[i] = rate + D[i]
+            else:
+                drho[i] = rate
 
     return continuity

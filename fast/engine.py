@@ -14,9 +14,11 @@ import numba
 import numpy as np
 from numba import prange
 
+from sph.core.budget import WorkBook, fluid_dot, scene_work_terms
 from sph.core.protocol import Evaluation
 from sph.core.scene import Scene
 from sph.core.state import State, ball_count, state_bytes
+from sph.fast.budget import power_sums
 from sph.fast.cells import cell_of, counting_sort, make_grid
 from sph.fast.flags import flags_for, params_for
 from sph.fast.forces import gravity_ramp, velocity_damping_rate
@@ -71,6 +73,8 @@ class FastEngine:
         self.integrator = INTEGRATORS[scene.time.integrator]
         self.skin = SKIN * self.support
         self._no_correction = np.zeros((1, 9))  # the forces' L argument without kernel correction
+        self._none = np.zeros((1, 3))  # an output array a scene without the effect never writes
+        self.book = WorkBook(scene_work_terms(scene.effects))  # the energy budget (sph/core/budget.py)
         self._cache: dict | None = None
         self.rebuilds = 0
         self.last_rho: np.ndarray | None = None  # density of the latest acceleration, in state order
@@ -136,8 +140,8 @@ class FastEngine:
 
     # -- steps 1-3 ------------------------------------------------------------------------------
     def _rates(self, state: State, offsets, neighbours, with_rate: bool = False):
-        """rho, p, a and (with_rate and continuity density) d rho/dt of the (cell-sorted) state over
-        the neighbour list."""
+        """rho, p, a, (with_rate and continuity density) d rho/dt, and the viscosity's share of a (None
+        without viscosity) of the (cell-sorted) state over the neighbour list."""
         passes, params, flags = self.passes, self.params, self.flags
         n, dim = state.x.shape
         g = gravity_ramp(state.t, self.ramp) * self.g
@@ -155,8 +159,9 @@ class FastEngine:
             passes.walls(state.x, state.v, rho, p, state.is_wall, offsets, neighbours, self.box, g, params, v)
         V, p_over_rho2 = np.empty(n), np.empty(n)
         passes.per_particle(state.m, rho, p, V, p_over_rho2)
-        drho = self._density_rate(state, offsets, neighbours, rho, V, g) if with_rate and flags.continuity else None
+        drho = self._density_rate(state, offsets, neighbours, rho, V, g)[0] if with_rate and flags.continuity else None
         a = np.empty((n, dim))
+        a_visc = np.empty((n, dim)) if flags.viscosity else self._none
         L = self._no_correction
         if flags.correction:
             L = np.empty((n, 9))
@@ -164,33 +169,59 @@ class FastEngine:
         if flags.damping:
             params = params._replace(zeta=velocity_damping_rate(state.t, self.damping.rate, self.damping.duration))
         passes.forces(state.x, v, state.m, rho, p, V, p_over_rho2, state.is_wall, offsets, neighbours,
-                      self.box, g, params, L, a)
-        return rho, p, a, drho
+                      self.box, g, params, L, a, a_visc)
+        return rho, p, a, drho, (a_visc if flags.viscosity else None)
 
-    def _density_rate(self, state: State, offsets, neighbours, rho, V, g) -> np.ndarray:
+    def _density_rate(self, state: State, offsets, neighbours, rho, V, g) -> tuple[np.ndarray, np.ndarray | None]:
+        """d rho/dt and, with density diffusion, its diffusion term D alone."""
         drho = np.empty(state.n)
+        D = np.empty(state.n) if self.flags.diffusion else self._none[0]
         self.passes.continuity(state.x, state.v, state.m, rho, V, state.is_wall, offsets, neighbours, self.box,
-                               g, self.params, drho)
-        return drho
+                               g, self.params, drho, D)
+        return drho, (D if self.flags.diffusion else None)
 
     def acceleration(self, state: State) -> np.ndarray:
-        """Steps 1-3; may sort the state into cell order first (the caller re-reads its arrays)."""
-        rho, _, a, _ = self._rates(state, *self._neighbours(state))
+        """Steps 1-3; may sort the state into cell order first (the caller re-reads its arrays). The
+        energy budget is given the shares of the viscosity and of the damped start."""
+        rho, _, a, _, a_visc = self._rates(state, *self._neighbours(state))
         self.last_rho = rho  # for the run driver's watchdog
+        self.book.forces(self._power_sums(state, a, a_visc))
         return a
+
+    def _power_sums(self, state: State, a: np.ndarray, a_visc: np.ndarray | None) -> dict[str, tuple[float, float]]:
+        """(sum m a_k . v, sum m a_k . a) over the fluid for the terms whose work the budget books: the
+        viscosity's a_k, and the damped start's, -zeta(t) v_i plus the gravity the ramp holds back,
+        (f(t) - 1) g (fast/budget.py's loop, without building a_k)."""
+        out = {} if a_visc is None else {"viscosity": power_sums(state.m, state.is_wall, a_visc, state.v, a)}
+        if self.scene.effects.damped_start is not None:
+            zeta = velocity_damping_rate(state.t, self.damping.rate, self.damping.duration) if self.damping else 0.0
+            vv, va = power_sums(state.m, state.is_wall, state.v, state.v, a)
+            power, drift = -zeta * vv, -zeta * va
+            held_back = (gravity_ramp(state.t, self.ramp) - 1.0) * self.g[:state.dim]
+            if np.any(held_back):
+                power += fluid_dot(state.m, state.fluid, np.broadcast_to(held_back, a.shape), state.v)
+                drift += fluid_dot(state.m, state.fluid, np.broadcast_to(held_back, a.shape), a)
+            out["damped_start"] = (power, drift)
+        return out
 
     def density_rate(self, state: State) -> np.ndarray:
         """d rho/dt of the continuity equation at the state as it is (the integrators call it with the
-        updated velocity); may sort the state first, like ``acceleration``."""
+        updated velocity); may sort the state first, like ``acceleration``. With density diffusion the
+        energy budget is given its power sum_i m_i (p_i / rho_i^2) D_i."""
         offsets, neighbours = self._neighbours(state)
-        return self._density_rate(state, offsets, neighbours, state.rho, state.m / state.rho,
-                                  gravity_ramp(state.t, self.ramp) * self.g)
+        drho, D = self._density_rate(state, offsets, neighbours, state.rho, state.m / state.rho,
+                                     gravity_ramp(state.t, self.ramp) * self.g)
+        if D is not None:
+            p = np.zeros(state.n)
+            self.passes.pressure(state.rho, self.params, p)
+            self.book.density_rate(float(np.sum((state.m * p / state.rho**2 * D)[state.fluid])))
+        return drho
 
     def evaluate(self, state: State) -> Evaluation:
         """Steps 1-3 at the state, returned in the state's own particle order. The state is unchanged."""
         work = state.copy()
         offsets, neighbours = self._build(work)
-        rho, p, a, drho = self._rates(work, offsets, neighbours, with_rate=True)
+        rho, p, a, drho, _ = self._rates(work, offsets, neighbours, with_rate=True)
         back = self._back(state, work)
         out = Evaluation(rho=np.empty(state.n), p=np.empty(state.n), a=np.empty_like(state.x),
                          pairs=int(np.count_nonzero(pair_distances2(work.x, offsets, neighbours, self.box,
@@ -240,9 +271,10 @@ class FastEngine:
     def step(self, state: State, dt: float) -> None:
         """Steps 4-5 with the scene's integrator, then the scene's particle shifting (not the lecture's)."""
         self.integrator(state, dt, self.acceleration, self.density_rate if self.flags.continuity else None,
-                        self.lower, self.box)
+                        self.lower, self.box, self.book)
         if self.flags.shifting:
             dr = self._shift(state, dt, *self._neighbours(state))
+            self.book.shifted(-fluid_dot(state.m, state.fluid, dr, np.broadcast_to(self.g[:state.dim], dr.shape)))
             drift(state.x, dr, state.is_wall, 1.0, self.lower, self.box)  # x_i += dr_i, wrapped
         state.t += dt
         state.step += 1
@@ -252,7 +284,7 @@ class FastEngine:
         """Velocity, density and pressure at ``points`` from the fluid particles (cell list)."""
         work = state.copy()
         cells, start, grid = self._sort(work, self.support)
-        rho, p, _, _ = self._rates(work, *build_list(work.x, cells, start, grid, self.support, state.dim,
+        rho, p, _, _, _ = self._rates(work, *build_list(work.x, cells, start, grid, self.support, state.dim,
                                                   self.flags.periodic))
         dim = state.dim
         V = np.where(work.is_wall, 0.0, work.m / rho)

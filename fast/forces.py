@@ -86,19 +86,16 @@ def viscosity_morris(m_j, mu, rho_i, rho_j, r2, dW_r, eta2, v_ij):
 
 
 @numba.njit(cache=True, inline="always")
-def viscosity_artificial(coef, m_j, alpha, c0, h, eta2, rho_i, rho_j, r2, dW_r, v_ij, x_ij):
+def viscosity_artificial(m_j, alpha, c0, h, eta2, rho_i, rho_j, r2, dW_r, v_ij, x_ij):
     """a_i = -sum_j m_j Pi_ij gradW_ij, Pi_ij = -alpha c0 mu_ij / rho_ij for v_ij . x_ij < 0 (else 0),
     mu_ij = h v_ij . x_ij / (r_ij^2 + 0.01 h^2), rho_ij = (rho_i + rho_j)/2 (Monaghan 1992, Annu. Rev.
-    Astron. Astrophys. 30, 543, eq. 4.1 with beta = 0 and c0 as the sound speed).
-
-    Returns coef + c_ij for an approaching pair and coef itself otherwise: adding nothing rather
-    than 0.0 keeps the branch that skips receding pairs (and the loop's bits)."""
+    Astron. Astrophys. 30, 543, eq. 4.1 with beta = 0 and c0 as the sound speed). Returns c_ij."""
     v_dot_x = v_ij[0] * x_ij[0] + v_ij[1] * x_ij[1] + v_ij[2] * x_ij[2]
     if v_dot_x < 0.0:
         mu_ij = h * v_dot_x / (r2 + eta2)
         pi_ij = -alpha * c0 * mu_ij / (0.5 * (rho_i + rho_j))
-        return coef - m_j * pi_ij * dW_r
-    return coef
+        return -(m_j * pi_ij * dW_r)
+    return 0.0
 
 
 @numba.njit(cache=True, parallel=True)
@@ -117,10 +114,11 @@ def compile_forces(flags: Flags) -> Callable:
     DAMPING, CORRECTION = flags.damping, flags.correction
 
     @numba.njit(cache=True, parallel=True, fastmath=FASTMATH)
-    def forces(x, v, m, rho, p, V, p_over_rho2, is_wall, offsets, neighbours, box, g, params, L, a):
+    def forces(x, v, m, rho, p, V, p_over_rho2, is_wall, offsets, neighbours, box, g, params, L, a, a_visc):
         """a_i = gravity + pressure term + viscosity term for every fluid particle i, 0 for walls
         (``v`` holds the velocities the wall model gives the wall particles; ``L`` the kernel
-        correction matrices, used with CORRECTION only: the pressure term along L_i x_ij)."""
+        correction matrices, used with CORRECTION only: the pressure term along L_i x_ij); with a
+        viscosity, ``a_visc`` gets its share of a_i (the energy budget's, sph/core/budget.py)."""
         h, norm, support2 = params.h, params.norm, params.support2
         mu, alpha, c0 = params.mu, params.alpha, params.c0
         grad_norm = norm / (h * h)  # W'/r = C_d / h^(d+2) * (w'/q)
@@ -129,9 +127,14 @@ def compile_forces(flags: Flags) -> Callable:
             a0 = 0.0
             a1 = 0.0
             a2 = 0.0
+            s0 = 0.0  # the viscosity's share
+            s1 = 0.0
+            s2 = 0.0
             if is_wall[i]:
                 for comp in range(DIM):
                     a[i, comp] = 0.0
+                    if VISCOSITY != 0:
+                        a_visc[i, comp] = 0.0
                 continue
             rho_i = rho[i]
             V_i = V[i]
@@ -168,12 +171,18 @@ def compile_forces(flags: Flags) -> Callable:
                 elif VISCOSITY == MORRIS:
                     along_v = viscosity_morris(m[j], mu, rho_i, rho_j, r2, dW_r, eta2, v_ij)
                 elif VISCOSITY == ARTIFICIAL:
-                    coef = viscosity_artificial(coef, m[j], alpha, c0, h, eta2, rho_i, rho_j, r2, dW_r, v_ij,
-                                                (d0, d1, d2))
+                    c_v = viscosity_artificial(m[j], alpha, c0, h, eta2, rho_i, rho_j, r2, dW_r, v_ij, (d0, d1, d2))
+                    coef += c_v
+                    s0 += c_v * d0
+                    s1 += c_v * d1
+                    s2 += c_v * d2
                 if VISCOSITY == LAPLACIAN or VISCOSITY == MORRIS:  # compile-time: no adds of zeros otherwise
                     a0 += along_v[0]
                     a1 += along_v[1]
                     a2 += along_v[2]
+                    s0 += along_v[0]
+                    s1 += along_v[1]
+                    s2 += along_v[2]
                 a0 += coef * d0
                 a1 += coef * d1
                 a2 += coef * d2
@@ -192,5 +201,11 @@ def compile_forces(flags: Flags) -> Callable:
                 a[i, 1] = a1
             if DIM > 2:
                 a[i, 2] = a2
+            if VISCOSITY != 0:
+                a_visc[i, 0] = s0
+                if DIM > 1:
+                    a_visc[i, 1] = s1
+                if DIM > 2:
+                    a_visc[i, 2] = s2
 
     return forces

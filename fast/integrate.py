@@ -3,7 +3,8 @@
 The integrators are compositions of ``kick`` (v += c dt a) and ``drift`` (x += dt v, wrapped on
 periodic axes); ``acceleration(state)`` and ``density_rate(state)`` (continuity density, else
 None) may reorder the state (cell sort), so every array is read from the state again after either
-is called. Why rho is advanced with the new velocity: reference/integrate.py.
+is called. Before every kick and density update the engine's energy budget is told of it
+(sph/core/budget.py). Why rho is advanced with the new velocity: reference/integrate.py.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import numpy as np
 from numba import prange
 
 from sph.core import registry
+from sph.core.budget import WorkBook
 from sph.core.state import State
 
 
@@ -51,45 +53,53 @@ Acceleration = Callable[[State], np.ndarray]
 DensityRate = Callable[[State], np.ndarray] | None
 
 
-def _density(state: State, dt: float, density_rate: DensityRate) -> None:
+def _kick(state: State, c_dt: float, book: WorkBook) -> None:
+    """v += c_dt a with the latest acceleration, booked first."""
+    book.kicked(c_dt)
+    kick(state.v, state.a, state.is_wall, c_dt)
+
+
+def _density(state: State, dt: float, density_rate: DensityRate, book: WorkBook) -> None:
     """rho += dt d rho/dt at the state as it is (the rate may re-sort the state first)."""
     if density_rate is not None:
         drho = density_rate(state)
+        book.advanced(dt)
         advance_density(state.rho, drho, dt)
 
 
 def symplectic_euler(state: State, dt: float, acceleration: Acceleration, density_rate: DensityRate,
-                     lower, box) -> None:
+                     lower, box, book: WorkBook) -> None:
     """v^(n+1) = v^n + dt a(x^n, v^n); rho^(n+1) = rho^n + dt drho(x^n, v^(n+1)); x^(n+1) = x^n + dt v^(n+1)."""
     state.a = acceleration(state)
-    kick(state.v, state.a, state.is_wall, dt)
-    _density(state, dt, density_rate)
+    _kick(state, dt, book)
+    _density(state, dt, density_rate, book)
     drift(state.x, state.v, state.is_wall, dt, lower, box)
 
 
-def leapfrog(state: State, dt: float, acceleration: Acceleration, density_rate: DensityRate, lower, box) -> None:
+def leapfrog(state: State, dt: float, acceleration: Acceleration, density_rate: DensityRate, lower, box,
+             book: WorkBook) -> None:
     """Kick-drift-kick with one evaluation per step (a^(n+1) kept for the next step); with continuity
     density the drift in two halves, rho advanced between them (rate at x^(n+1/2), v^(n+1/2))."""
     if state.a is None:
         state.a = acceleration(state)
-    kick(state.v, state.a, state.is_wall, 0.5 * dt)
+    _kick(state, 0.5 * dt, book)
     if density_rate is None:
         drift(state.x, state.v, state.is_wall, dt, lower, box)
     else:
         drift(state.x, state.v, state.is_wall, 0.5 * dt, lower, box)
-        _density(state, dt, density_rate)
+        _density(state, dt, density_rate, book)
         drift(state.x, state.v, state.is_wall, 0.5 * dt, lower, box)
     state.a = acceleration(state)
-    kick(state.v, state.a, state.is_wall, 0.5 * dt)
+    _kick(state, 0.5 * dt, book)
 
 
 def explicit_euler(state: State, dt: float, acceleration: Acceleration, density_rate: DensityRate,
-                   lower, box) -> None:
+                   lower, box, book: WorkBook) -> None:
     """x^(n+1) = x^n + dt v^n; v^(n+1) = v^n + dt a(x^n, v^n); rho^(n+1) = rho^n + dt drho(x^n, v^n)."""
     state.a = acceleration(state)
-    _density(state, dt, density_rate)
+    _density(state, dt, density_rate, book)
     drift(state.x, state.v, state.is_wall, dt, lower, box)
-    kick(state.v, state.a, state.is_wall, dt)
+    _kick(state, dt, book)
 
 
 # One function per registered integrator, under its registered name (a missing one fails at import).

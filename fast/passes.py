@@ -30,9 +30,9 @@ class Passes(NamedTuple):
     pressure: Callable      # (rho, params, p)
     walls: Callable         # Adami: (x, v, rho, p, is_wall, offsets, neighbours, box, g, params, v_eff)
     per_particle: Callable  # (m, rho, p, V, p_over_rho2)
-    continuity: Callable    # (x, v, m, rho, V, is_wall, offsets, neighbours, box, g, params, drho)
+    continuity: Callable    # (x, v, m, rho, V, is_wall, offsets, neighbours, box, g, params, drho, D)
     correction: Callable    # (x, V, is_wall, offsets, neighbours, box, params, L)
-    forces: Callable        # (x, v, m, rho, p, V, p_over_rho2, is_wall, offsets, neighbours, box, g, params, L, a)
+    forces: Callable        # (x, v, m, rho, p, V, p_over_rho2, is_wall, offsets, neighbours, box, g, params, L, a, a_visc)
     interpolate: Callable   # (points, x, V, values, cell_lower, edge, count, start, periodic, box, params, out, shepard)
     shifting: Callable      # (x, m, is_wall, offsets, neighbours, box, params, scale, W_dx, dr)
 

@@ -15,6 +15,7 @@ from functools import partial
 import numpy as np
 
 from sph.core import registry
+from sph.core.budget import WorkBook, fluid_dot, power_sums, scene_work_terms
 from sph.core.protocol import Evaluation
 from sph.core.scene import Scene, Viscosity
 from sph.core.state import State, ball_count, state_bytes
@@ -130,6 +131,7 @@ class ReferenceEngine:
         self.ramp = scene.effects.gravity_ramp  # the gravity ramp's duration T, or None
         self.continuity = disc.density == "continuity"
         self.last_rho: np.ndarray | None = None  # density of the latest acceleration, in state order
+        self.book = WorkBook(scene_work_terms(scene.effects))  # the energy budget (sph/core/budget.py)
 
     def check_size(self, n: int) -> None:
         """Refuse N > MAX_PARTICLES with the memory and time the O(N^2) search would take."""
@@ -181,28 +183,36 @@ class ReferenceEngine:
     def adami(self) -> bool:
         return self.scene.walls is not None and self.scene.walls.model == "adami"
 
-    def pair_density_rate(self, pairs: Pairs, state: State, rho: np.ndarray) -> np.ndarray | None:
+    def pair_density_rate(self, pairs: Pairs, state: State, rho: np.ndarray,
+                          diffusion: np.ndarray | None = None) -> np.ndarray | None:
         """d rho_i/dt with continuity density (None with summation): the continuity equation with the
-        walls at rest, plus the scene's density diffusion. Adami walls take their density from the
-        wall model at every evaluation, so theirs is not advanced (rate 0)."""
+        walls at rest, plus the scene's density diffusion (``diffusion``, where the caller has it). Adami
+        walls take their density from the wall model at every evaluation, so theirs is not advanced."""
         if not self.continuity:
             return None
         drho = continuity_rate(pairs, state.m, at_rest(state.is_wall, state.v))
-        diffusion = self.scene.effects.density_diffusion
+        if diffusion is None:
+            diffusion = self.density_diffusion(pairs, state, rho)
         if diffusion is not None:
-            scene, h, V = self.scene, self.scene.discretisation.h, state.m / rho
-            if diffusion.model == "molteni":
-                drho += diffusion_molteni(pairs, rho, V, state.is_wall, diffusion.delta, h, scene.c0)
-            elif diffusion.model == "fourtakas":
-                drho += diffusion_fourtakas(pairs, rho, V, state.is_wall, diffusion.delta, h, scene.c0,
-                                            self.gravity_at(state.t), scene.fluid.rho0, scene.k,
-                                            scene.effects.pressure.gamma)
-            else:
-                raise ValueError(f"the reference engine has no density diffusion {diffusion.model!r}; "
-                                 f"registered: {', '.join(registry.DIFFUSION_MODELS)}")
+            drho += diffusion
         if self.adami:
             drho[state.is_wall] = 0.0
         return drho
+
+    def density_diffusion(self, pairs: Pairs, state: State, rho: np.ndarray) -> np.ndarray | None:
+        """D_i, the scene's density diffusion (delta-SPH) term of d rho_i/dt; None without one."""
+        diffusion = self.scene.effects.density_diffusion
+        if diffusion is None:
+            return None
+        scene, h, V = self.scene, self.scene.discretisation.h, state.m / rho
+        if diffusion.model == "molteni":
+            return diffusion_molteni(pairs, rho, V, state.is_wall, diffusion.delta, h, scene.c0)
+        if diffusion.model == "fourtakas":
+            return diffusion_fourtakas(pairs, rho, V, state.is_wall, diffusion.delta, h, scene.c0,
+                                       self.gravity_at(state.t), scene.fluid.rho0, scene.k,
+                                       scene.effects.pressure.gamma)
+        raise ValueError(f"the reference engine has no density diffusion {diffusion.model!r}; "
+                         f"registered: {', '.join(registry.DIFFUSION_MODELS)}")
 
     def accelerations(self, pairs: Pairs, fields: Fields) -> dict[str, np.ndarray]:
         """Lecture step 3: every force term's acceleration of every particle [m/s^2], by term name.
@@ -235,15 +245,36 @@ class ReferenceEngine:
         return f
 
     def acceleration(self, state: State) -> np.ndarray:
+        """Steps 1-3 for the integrator; the energy budget is given each term's share."""
         ev = self.evaluate(state)
         self.last_rho = ev.rho  # for the run driver's watchdog
+        fluid = state.fluid
+        self.book.forces({name: power_sums(state.m, fluid, a_k, state.v, ev.a)
+                          for name, a_k in self.nonconservative(ev.terms, state.t).items()})
         return ev.a
+
+    def nonconservative(self, terms: dict[str, np.ndarray], t: float) -> dict[str, np.ndarray]:
+        """The accelerations whose work the energy budget books: the viscosity term, and the damped
+        start's (its damping term, and the gravity its ramp holds back, (f(t) - 1) g)."""
+        out = {}
+        if "viscosity" in terms:
+            out["viscosity"] = terms["viscosity"]
+        if self.scene.effects.damped_start is not None:
+            held_back = self.gravity_at(t) - self.g
+            damping = terms["damped_start"] if "damped_start" in terms else np.zeros_like(terms["gravity"])
+            out["damped_start"] = damping + held_back
+        return out
 
     def density_rate(self, state: State) -> np.ndarray:
         """d rho_i/dt at the state as it is (continuity density): the integrators call it with the
-        updated velocity (reference/integrate.py says why)."""
+        updated velocity (reference/integrate.py says why). The energy budget is given the power
+        sum_i m_i (p_i / rho_i^2) D_i of the diffusion (its internal energy)."""
         pairs = self.find_pairs(state)
-        return self.pair_density_rate(pairs, state, state.rho)
+        diffusion = self.density_diffusion(pairs, state, state.rho)
+        if diffusion is not None:
+            _, p = self.density_and_pressure(pairs, state)
+            self.book.density_rate(float(np.sum((state.m * p / state.rho**2 * diffusion)[state.fluid])))
+        return self.pair_density_rate(pairs, state, state.rho, diffusion)
 
     def shift(self, state: State, dt: float) -> np.ndarray:
         """The displacement dr_i the scene's particle shifting gives each particle after a step of dt at
@@ -273,9 +304,12 @@ class ReferenceEngine:
     def step(self, state: State, dt: float) -> None:
         """Lecture steps 1-5: one time step of size dt with the scene's integrator, then the scene's
         particle shifting (not the lecture's)."""
-        self.integrator(state, dt, self.acceleration, self.density_rate if self.continuity else None, self.wrap)
+        self.integrator(state, dt, self.acceleration, self.density_rate if self.continuity else None, self.wrap,
+                        self.book)
         if self.scene.effects.particle_shifting is not None:
-            state.x += self.shift(state, dt)
+            dr = self.shift(state, dt)
+            self.book.shifted(-fluid_dot(state.m, state.fluid, dr, np.broadcast_to(self.g, dr.shape)))
+            state.x += dr
             self.wrap(state.x)
         state.t += dt
         state.step += 1

@@ -352,7 +352,7 @@ def _traced_step(engine: ReferenceEngine, state: State, dt: float, pid: int):
     k = _by_id(traced, pid)
     update: list[tuple[str, np.ndarray, str]] = []
     engine.integrator(traced, dt, engine.acceleration, engine.density_rate if engine.continuity else None, engine.wrap,
-                      lambda equation, values, unit: update.append((equation, values[k].copy(), unit)))
+                      engine.book, lambda equation, values, unit: update.append((equation, values[k].copy(), unit)))
     last = {unit: value for _, value, unit in update}
     if "m" not in last or "m/s" not in last:
         raise ValueError(f"sph explain cannot take the integrator {engine.scene.time.integrator!r} apart: "

@@ -157,8 +157,8 @@ def test_an_integrator_that_reports_no_updates_is_refused_clearly(monkeypatch):
     """An integrator that does not trace its updates cannot be explained: one clear error, not another's steps."""
     real = integrate.INTEGRATORS["symplectic_euler"]
 
-    def silent(state, dt, acceleration, density_rate, wrap, trace=integrate.untraced):
-        real(state, dt, acceleration, density_rate, wrap)
+    def silent(state, dt, acceleration, density_rate, wrap, book, trace=integrate.untraced):
+        real(state, dt, acceleration, density_rate, wrap, book)
 
     monkeypatch.setitem(integrate.INTEGRATORS, "symplectic_euler", silent)
     with pytest.raises(ValueError, match="cannot take the integrator 'symplectic_euler' apart") as info:

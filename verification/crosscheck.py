@@ -3,8 +3,9 @@
 One evaluation: density, pressure and acceleration of the fluid (and, with continuity density,
 d rho/dt of every particle, and with particle shifting the shift of one step) to rtol 1e-10, with an absolute tolerance of 1e-10 times the field's
 largest magnitude (a component that cancels to ~0 cannot carry a relative error). Fifty steps:
-positions to 1e-8 relative to the domain size, and an evolved density to 1e-8 of rho0. Particles
-are matched by id, since the fast engine reorders them.
+positions to 1e-8 relative to the domain size, an evolved density to 1e-8 of rho0, and the work the
+energy budget booked for each non-conservative term (sph/core/budget.py) to 1e-8 of the larger of that
+work and the final kinetic energy. Particles are matched by id, since the fast engine reorders them.
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ class CrossCheck:
     drho: float = 0.0       # d rho/dt at the evaluation (continuity density)
     density: float = 0.0    # the evolved density after the steps, relative to rho0 (continuity density)
     shift: float = 0.0      # the particle shift of one step at the evaluated state (particle shifting)
+    work: float = 0.0       # the energy budget's work after the steps (non-conservative terms)
 
     @property
     def evaluation(self) -> float:
@@ -42,11 +44,11 @@ class CrossCheck:
 
     @property
     def passed(self) -> bool:
-        return self.evaluation <= RTOL_EVALUATION and max(self.positions, self.density) <= RTOL_POSITIONS
+        return self.evaluation <= RTOL_EVALUATION and max(self.positions, self.density, self.work) <= RTOL_POSITIONS
 
     def as_dict(self) -> dict:
         return {"rho": self.rho, "p": self.p, "a": self.a, "drho": self.drho, "positions": self.positions,
-                "density": self.density, "shift": self.shift, "steps": self.steps, "particles": self.particles,
+                "density": self.density, "shift": self.shift, "work": self.work, "steps": self.steps, "particles": self.particles,
                 "passed": self.passed}
 
 
@@ -97,5 +99,15 @@ def crosscheck(scene: Scene, state: State | None = None, steps: int = 50, dt: fl
     density = 0.0
     if s_ref.rho is not None:
         density = float(np.max(np.abs(by_id(s_ref, s_ref.rho) - by_id(s_fast, s_fast.rho)))) / scene.fluid.rho0
-    return CrossCheck(rho=errors["rho"], p=errors["p"], a=errors["a"], drho=errors.get("drho", 0.0), shift=errors.get("shift", 0.0),
-                      positions=drift, density=density, steps=steps, particles=state.n)
+    return CrossCheck(rho=errors["rho"], p=errors["p"], a=errors["a"], drho=errors.get("drho", 0.0),
+                      shift=errors.get("shift", 0.0), positions=drift, density=density,
+                      work=work_error(s_ref, ref.book.work, fast.book.work), steps=steps, particles=state.n)
+
+
+def work_error(state: State, reference: dict[str, float], fast: dict[str, float]) -> float:
+    """The largest |W_ref - W_fast| over the booked terms, relative to the larger of |W_ref| and the
+    state's kinetic energy (0 without booked terms)."""
+    kinetic = 0.5 * float(np.sum(state.m[state.fluid] * np.sum(state.v[state.fluid] ** 2, axis=1)))
+    errors = [abs(reference[k] - fast[k]) / max(abs(reference[k]), kinetic) if max(abs(reference[k]), kinetic) > 0
+              else float(fast[k] != 0.0) for k in reference]
+    return max(errors, default=0.0)

@@ -11,6 +11,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from sph.core.budget import WorkBook
 from sph.core.scene import Scene
 from sph.core.state import State
 
@@ -40,6 +41,7 @@ class Engine(Protocol):
     name: str
     scene: Scene
     last_rho: np.ndarray | None  # density of the latest acceleration, in state order (watchdog)
+    book: WorkBook  # the energy budget: each non-conservative term's work so far (sph/core/budget.py)
 
     def check_size(self, n: int) -> None:
         """Raise ValueError if the engine cannot take n particles."""

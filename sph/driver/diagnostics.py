@@ -81,6 +81,29 @@ def diagnostics(scene: Scene, state: State, rho: np.ndarray, p: np.ndarray,
     }
 
 
+def energy_budget(record: dict, first: dict, work: dict[str, float]) -> dict[str, float]:
+    """The budget's figures at an output: each booked term's work so far (``work_viscosity``, ...) and
+    the residual E(t) - E(0) - sum_k W_k that the budget leaves (sph/core/budget.py), for the record
+    ``record`` of a run whose first output is ``first``."""
+    out = {f"work_{name}": value for name, value in work.items()}
+    out["budget_residual"] = record["total_energy"] - first["total_energy"] - sum(work.values())
+    return out
+
+
+def budget_summary(records: list[dict]) -> dict[str, float]:
+    """The energy budget over a run: each booked term's work at the end, the residual at the end and its
+    largest magnitude, and that as a fraction of the largest change of any one energy (the scale of
+    the exchange the budget accounts for: the potential energy a dam break releases, the kinetic
+    energy a vortex loses)."""
+    last = records[-1]
+    scale = max(abs(r[key] - records[0][key]) for r in records for key in ("kinetic", "gravitational", "internal"))
+    worst = max(abs(r["budget_residual"]) for r in records)
+    out = {k: last[k] for k in last if k.startswith("work_")}
+    out.update({"residual_end": last["budget_residual"], "max_abs_residual": worst, "scale": scale,
+                "max_abs_residual_fraction": worst / scale if scale > 0 else 0.0})
+    return out
+
+
 def hydrostatic_check(scene: Scene, state: State, p: np.ndarray) -> dict[str, float] | None:
     """Pressure against depth for a scene under gravity: the fitted line p = p_bottom - slope * height.
 

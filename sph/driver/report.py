@@ -82,7 +82,12 @@ def plot_run(result: RunResult, figures: Path) -> list[str]:
     for key in ("kinetic", "gravitational", "internal", "total_energy"):
         if np.any(d[key]):
             ax[0].plot(d["t"], d[key] - d[key][0], label=key.replace("_", " "))
-    ax[0].set(xlabel="t [s]", ylabel="E(t) - E(0) [J per unit depth^(3-d)]", title="energy change")
+    for key in (k for k in d if k.startswith("work_")):
+        ax[0].plot(d["t"], d[key], "--", lw=1, label=f"work of {key[5:].replace('_', ' ')}")
+    if any(k.startswith("work_") for k in d):
+        ax[0].plot(d["t"], d["budget_residual"], "k:", lw=1, label="budget residual")
+    ax[0].set(xlabel="t [s]", ylabel="E(t) - E(0) [J per unit depth^(3-d)]",
+              title="energy change and budget (sph/core/budget.py)")
     ax[0].legend(fontsize=8)
     ax[1].plot(d["t"], d["max_density_error"], label="max |rho/rho0 - 1|, interior")
     if np.any(d["surface_particles"]):
@@ -160,6 +165,22 @@ def plot_probes(result: RunResult, figures: Path) -> str:
     return "probes.png"
 
 
+def budget_lines(result: RunResult) -> list[str]:
+    """The report's energy budget: E(t) - E(0) against the work the non-conservative terms did."""
+    b = result.summary["energy_budget"]
+    rows = ["\n## Energy budget\n",
+            "E(t) - E(0) (kinetic + gravitational + internal) = the work of the terms that do not conserve "
+            "energy + a residual (the time integration's error, the wall particles' own pressure, a "
+            "corrected kernel's asymmetry; docs/physics.md, the energy budget).\n",
+            "| item | value [J per unit depth^(3-d)] |", "|---|---|"]
+    rows += [f"| work of {k[5:].replace('_', ' ')}, to the end | {v:.6g} |" for k, v in b.items() if k.startswith("work_")]
+    rows += [f"| residual at the end | {b['residual_end']:.6g} |",
+             f"| largest \\|residual\\| at an output | {b['max_abs_residual']:.6g} |",
+             f"| largest change of one energy (scale) | {b['scale']:.6g} |",
+             f"| largest \\|residual\\| / scale | {b['max_abs_residual_fraction']:.3g} |"]
+    return rows
+
+
 def probe_lines(result: RunResult) -> list[str]:
     """The report's probe table: where each sampled, how often, and each field's range and peak."""
     summary = result.summary.get("probes")
@@ -229,6 +250,7 @@ def write_run_report(result: RunResult) -> None:
                   f"{hydro['from_t']:.4g} s (second half of the run); *_spread is max - min over them.\n",
                   "| figure | value |", "|---|---|"]
         lines += [f"| {k} | {v:.6g} |" for k, v in hydro.items()]
+    lines += budget_lines(result)
     lines += probe_lines(result)
     lines += ["\n## Figures\n"] + [f"![{n}](figures/{n})\n" for n in figures]
     lines += ["\n## Every parameter as used\n", parameter_table(scene)]

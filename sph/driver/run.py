@@ -26,7 +26,7 @@ from sph.core.scene import Scene, SceneError, with_changes
 from sph.core.state import State, make_state, max_norm
 from sph.core.timestep import check_fixed_dt, stable_dt
 from sph.driver.checkpoint import CHECKPOINT, load_checkpoint, save_checkpoint, start_run, write_scene
-from sph.driver.diagnostics import diagnostics, hydrostatic_check
+from sph.driver.diagnostics import budget_summary, diagnostics, energy_budget, hydrostatic_check
 from sph.driver.engines import make_engine
 from sph.driver.output import check_free_space, new_run_folder, write_npz, write_pvd, write_vti, write_vtu
 from sph.driver.preflight import grid_count, grid_geometry, preflight
@@ -140,11 +140,12 @@ def resume(folder: str | Path, t_end: float | None = None, progress: bool = Fals
         run.dt_first = cp.driver["dt_first"]
         run.wall_before = cp.driver["wall_time"]
         run.checkpointed = cp.state.step
-        if run.probes:
-            try:
+        try:
+            if run.probes:
                 run.probes.restore(cp.driver.get("probes", {}))
-            except ValueError as e:
-                raise InputError(folder / CHECKPOINT, str(e), "driver") from None
+            eng.book.restore(np.asarray(cp.driver.get("work", ()), dtype=float))
+        except (ValueError, TypeError) as e:
+            raise InputError(folder / CHECKPOINT, str(e), "driver") from None
         return run.advance(progress)
 
 
@@ -204,6 +205,7 @@ class Run:
         scene, state = self.scene, self.state
         ev = self.eng.evaluate(state)
         rec = diagnostics(scene, state, ev.rho, ev.p, ev.fill)
+        rec.update(energy_budget(rec, self.records[0] if self.records else rec, self.eng.book.work))
         hydro = hydrostatic_check(scene, state, ev.p) if scene.output.hydrostatic_check else None
         if hydro is not None:
             rec.update({f"hydrostatic_{k}": v for k, v in hydro.items()})
@@ -223,6 +225,7 @@ class Run:
                   "wall_time": self.wall_before + time.perf_counter() - self.start, "records": self.records}
         if self.probes:
             driver["probes"] = self.probes.state()
+        driver["work"] = self.eng.book.state().tolist()  # the energy budget (JSON floats round-trip exactly)
         save_checkpoint(self.folder, self.state, self.eng.checkpoint_data(), driver)
         self.checkpointed = self.state.step
 
@@ -342,6 +345,7 @@ class Run:
             "ns_per_particle_step": 1e9 * wall / max(1, state.step) / state.n,
             "particles": state.n, "fluid_particles": state.n_fluid,
         }
+        result.summary["energy_budget"] = budget_summary(self.records)
         if self.probes:
             result.probes = self.probes.arrays()
             result.summary["probes"] = self.probes.summary()

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-
 import sph
+from sph.core.budget import scene_work_terms
 from sph.core.files import read_toml
 from sph.core.scene import Scene
 from sph.verification.case import SCENES, Check, Context, Outcome, markdown_table
@@ -23,7 +23,9 @@ WHAT = ("On every shipped scene, and on two variants that run the lecture formul
         "density diffusion, kernel correction, damped start, particle shifting) are swept pairwise with the wall model and the integrator on the "
         "dam break (a covering design: every two choices meet in some row), with d rho/dt in the evaluation "
         "and the evolved density after 50 steps to 1e-8 of rho0; with particle shifting the shift of one step is compared "
-        "in the evaluation (a jittered Taylor-Green lattice moves every particle).")
+        "in the evaluation (a jittered Taylor-Green lattice moves every particle). Where a scene has terms that do not "
+        "conserve energy, the work the energy budget booked for each after 50 steps agrees to 1e-8 of the larger of "
+        "that work and the kinetic energy.")
 
 
 # The shipped physical scenes use the monaghan formulation; these variants put the lecture's own
@@ -126,9 +128,14 @@ def run(ctx: Context) -> Outcome:
         checks.append(Check(f"{name}_positions_50_steps", r.positions, RTOL_POSITIONS))
         if continuity:
             checks.append(Check(f"{name}_density_50_steps", r.density, RTOL_POSITIONS, note="of rho0"))
+        booked = bool(scene_work_terms(scene.effects))
+        if booked:
+            checks.append(Check(f"{name}_work_50_steps", r.work, RTOL_POSITIONS,
+                                note="the energy budget's work, of max(|W|, kinetic energy)"))
         rows.append([name, r.particles, r.rho, r.p, r.a, r.drho if continuity else "-",
-                     r.shift if shifting else "-", r.positions, r.density if continuity else "-"])
+                     r.shift if shifting else "-", r.positions, r.density if continuity else "-",
+                     r.work if booked else "-"])
         metrics[name] = r.as_dict()
     table = markdown_table(["scene", "N", "rho", "p", "a", "d rho/dt", "shift", "positions after 50 steps",
-                            "density after 50 steps"], rows)
+                            "density after 50 steps", "work after 50 steps"], rows)
     return Outcome(checks=checks, table=table, metrics=metrics)

@@ -13,7 +13,11 @@ up it and falls back as an overturning wave. Checks:
 - no fluid particle ever outside the tank (particle penetration);
 - the surge front Z = x_front/a against the measured T = t sqrt(2 g / a): the mean relative error over
   the measurements with 1 <= T <= 3, below 10 % (the bound in the data file). x_front is the
-  largest x of a fluid particle plus dx/2 (each particle stands for a dx-wide slice of water).
+  largest x of a fluid particle plus dx/2 (each particle stands for a dx-wide slice of water);
+- the energy budget closes: from t = 0.1 s on, |E(t) - E(0) - W_viscosity(t)| (sph/core/budget.py: the
+  artificial viscosity's booked work) at every output below 1 % of the potential energy released over
+  the run. The viscosity takes nearly all of it; the residual is the time integration's error and the
+  work of the wall particles' own pressure.
 
 Data: verification/data/martin_moyce_1952.toml (Martin & Moyce 1952, Phil. Trans. R. Soc. A 244, 312,
 n^2 = 2; Koshizuka & Oka 1996 beside it for the plot), copied from the project brief with its header.
@@ -36,14 +40,16 @@ WHAT = ("Water column a x 2a (a = 1 m) released in a 4a x 3a tank (scenes/dam_br
         "to t = 6 sqrt(a/g). Checks that the run completes, that the compression max(rho/rho0 - 1) stays "
         "below 3 % at every output, that no fluid particle leaves the tank, and that the surge-front "
         "position x/a follows Martin & Moyce's measurements (mean relative error over 1 <= T <= 3 below 10 %, "
-        "T = t sqrt(2 g / a)).")
+        "T = t sqrt(2 g / a)), and that the energy budget closes: from t = 0.1 s on, E(t) - E(0) less the "
+        "viscosity's booked work within 1 % of the potential energy released over the run.")
 
 SCENE = SCENES / "dam_break_2d.toml"
 DATA = Path(__file__).resolve().parents[1] / "data" / "martin_moyce_1952.toml"
 A = 1.0                                                 # column width [m] in the shipped scene
 PROFILES = {"quick": 0.1, "default": 0.05, "full": 0.025}  # dx: a/dx = 10, 20, 40 particles across
 T_RANGE = (1.0, 3.0)
-BOUNDS = {"front_error": 0.10, "compression": 0.03, "outside": 0}
+BOUNDS = {"front_error": 0.10, "compression": 0.03, "outside": 0, "budget": 0.01}
+BUDGET_FROM = 0.1  # [s]: the budget is checked from here on
 
 
 def measurements() -> dict[str, dict[str, np.ndarray]]:
@@ -92,6 +98,10 @@ def run(ctx: Context) -> Outcome:
     data = measurements()
     err, rel = front_error(t, x, g, data["martin_moyce_n2_2"])
     mach = max(float(np.max(np.linalg.norm(s.v[~s.is_wall], axis=1))) for s in result.snapshots) / scene.c0
+    d = result.diagnostics
+    released = float(d["gravitational"][0] - d["gravitational"][-1])
+    budget = float(np.max(np.abs(d["budget_residual"][d["t"] >= BUDGET_FROM]))) / released
+    viscous = float(-d["work_viscosity"][-1])
 
     checks = [
         Check("completed", 1.0 if finite and result.state.t >= scene.scene.t_end * (1 - 1e-9) else 0.0, 1.0,
@@ -103,6 +113,9 @@ def run(ctx: Context) -> Outcome:
               note="largest number of fluid particles outside the tank at any output"),
         Check("front_error", err, BOUNDS["front_error"],
               note=f"mean |Z - Z_exp| / Z_exp over Martin & Moyce's {len(rel)} points with 1 <= T <= 3"),
+        Check("energy_budget", budget, BOUNDS["budget"],
+              note=f"max |E - E(0) - W_visc| from t = {BUDGET_FROM:g} s, of the {released:.0f} J/m released; the "
+                   f"viscosity took {viscous:.0f} J/m ({100 * viscous / released:.1f} %)"),
     ]
     m = data["martin_moyce_n2_2"]
     use = (m["T"] >= T_RANGE[0]) & (m["T"] <= T_RANGE[1])
@@ -116,7 +129,8 @@ def run(ctx: Context) -> Outcome:
     metrics = {"dx": dx, "a_over_dx": A / dx, "steps": result.steps, "seconds": seconds,
                "fluid_particles": result.summary["fluid_particles"], "front_error": err,
                "front_relative_errors": rel.tolist(), "compression": compression, "max_mach": mach,
-               "front_T": T_sim.tolist(), "front_Z": (x / A).tolist()}
+               "front_T": T_sim.tolist(), "front_Z": (x / A).tolist(), "released": released,
+               "work_viscosity": -viscous, "budget_residual_fraction": budget}
     notes = ("The simulated front leads the measurement at early times (T < 1): the experiment's gate took "
              "time to lift and the plate had friction; the data file's advice is to compare from T = 1.")
     return Outcome(checks=checks, table=table, figures=figures, metrics=metrics, notes=notes)
