@@ -10,7 +10,7 @@ from typing import Callable
 import numba
 from numba import prange
 
-from sph.fast.flags import FASTMATH, FOURTAKAS, MOLTENI, Flags
+from sph.fast.flags import ANTUONO, FASTMATH, FOURTAKAS, MOLTENI, Flags
 from sph.fast.geometry import components, separation
 from sph.fast.kernels import shape
 
@@ -36,6 +36,47 @@ def diffusion_fourtakas(rho_i, rho_j, V_j, dW_r, g_dot_x, rho0, k, inv_gamma):
     return -2.0 * (rho_j - rho_i - hydrostatic) * dW_r * V_j
 
 
+@numba.njit(cache=True, inline="always")
+def diffusion_antuono(rho_i, rho_j, V_j, dW_r, linear):
+    """Molteni's term with rho_j - rho_i less ``linear`` = 1/2 (grad rho_i^L + grad rho_j^L) . x_ji, the part
+    a linear density field explains (Antuono et al. 2010, eq. 8)."""
+    return -2.0 * (rho_j - rho_i - linear) * dW_r * V_j
+
+
+def compile_density_gradient(flags: Flags) -> Callable:
+    """The renormalised density gradient's pass (Antuono's diffusion) for one set of flags."""
+    KERNEL, DIM = flags.kernel, flags.dim
+    PX, PY, PZ = flags.periodic
+
+    @numba.njit(cache=True, parallel=True, fastmath=FASTMATH)
+    def density_gradient(x, rho, V, L, is_wall, offsets, neighbours, box, params, G):
+        """G_i = grad rho_i^L = sum_{j fluid} (rho_j - rho_i) L_i gradW_ij V_j for fluid particles, 0 for
+        walls (reference/density.py: renormalised_gradient; L_i from the fluid neighbours too)."""
+        h, norm, support2 = params.h, params.norm, params.support2
+        grad_norm = norm / (h * h)
+        for i in prange(len(rho)):
+            g0 = 0.0
+            g1 = 0.0
+            g2 = 0.0
+            if not is_wall[i]:
+                for t in range(offsets[i], offsets[i + 1]):
+                    j = neighbours[t]
+                    if is_wall[j]:
+                        continue
+                    d0, d1, d2, r2 = separation(x, i, j, box, DIM, PX, PY, PZ)
+                    if r2 >= support2:
+                        continue
+                    f = (rho[j] - rho[i]) * V[j] * shape(math.sqrt(r2) / h, KERNEL, DIM)[1] * grad_norm
+                    g0 += f * (L[i, 0] * d0 + L[i, 1] * d1 + L[i, 2] * d2)  # L_i gradW_ij = W'/r L_i x_ij
+                    g1 += f * (L[i, 3] * d0 + L[i, 4] * d1 + L[i, 5] * d2)
+                    g2 += f * (L[i, 6] * d0 + L[i, 7] * d1 + L[i, 8] * d2)
+            G[i, 0] = g0
+            G[i, 1] = g1
+            G[i, 2] = g2
+
+    return density_gradient
+
+
 def compile_continuity(flags: Flags) -> Callable:
     """The continuity pass for one set of flags."""
     KERNEL, DIM = flags.kernel, flags.dim
@@ -43,10 +84,11 @@ def compile_continuity(flags: Flags) -> Callable:
     DIFFUSION, ADAMI = flags.diffusion, flags.adami
 
     @numba.njit(cache=True, parallel=True, fastmath=FASTMATH)
-    def continuity(x, v, m, rho, V, is_wall, offsets, neighbours, box, g, params, drho, D):
+    def continuity(x, v, m, rho, V, is_wall, offsets, neighbours, box, g, params, G, drho, D):
         """d rho_i/dt = sum_j m_j v_ij . gradW_ij + delta h c0 sum_{j fluid} psi_ij . gradW_ij V_j for
         every particle (walls at rest; the diffusion between fluid particles only); 0 for Adami
-        walls, whose density the wall model sets. With diffusion ``D`` gets its term D_i alone."""
+        walls, whose density the wall model sets. With diffusion ``D`` gets its term D_i alone;
+        Antuono's reads the renormalised density gradients ``G`` (density_gradient)."""
         h, norm, support2 = params.h, params.norm, params.support2
         grad_norm = norm / (h * h)  # W'/r = C_d / h^(d+2) * (w'/q)
         scale = params.delta * h * params.c0
@@ -75,6 +117,9 @@ def compile_continuity(flags: Flags) -> Callable:
                     elif DIFFUSION == FOURTAKAS:
                         g_dot_x = g[0] * d0 + g[1] * d1 + g[2] * d2
                         diffusion += diffusion_fourtakas(rho[i], rho[j], V[j], dW_r, g_dot_x, rho0, k, inv_gamma)
+                    elif DIFFUSION == ANTUONO:  # . x_ji = -(. x_ij)
+                        linear = -0.5 * ((G[i, 0] + G[j, 0]) * d0 + (G[i, 1] + G[j, 1]) * d1 + (G[i, 2] + G[j, 2]) * d2)
+                        diffusion += diffusion_antuono(rho[i], rho[j], V[j], dW_r, linear)
             if DIFFUSION != 0:
                 D[i] = scale * diffusion
                 drho[i] = rate + D[i]

@@ -20,7 +20,7 @@ from sph.core.scene import Scene
 from sph.core.state import State, ball_count, state_bytes
 from sph.fast.budget import power_sums
 from sph.fast.cells import cell_of, counting_sort, make_grid
-from sph.fast.flags import flags_for, params_for
+from sph.fast.flags import ANTUONO, flags_for, params_for
 from sph.fast.forces import gravity_ramp, velocity_damping_rate
 from sph.fast.integrate import INTEGRATORS, drift
 from sph.fast.kernels import shape as kernel_shape
@@ -176,8 +176,15 @@ class FastEngine:
         """d rho/dt and, with density diffusion, its diffusion term D alone."""
         drho = np.empty(state.n)
         D = np.empty(state.n) if self.flags.diffusion else self._none[0]
+        G = self._none
+        if self.flags.diffusion == ANTUONO:  # the renormalised density gradients, over fluid neighbours
+            n = state.n
+            V_fluid, L, G = np.where(state.is_wall, 0.0, V), np.empty((n, 9)), np.empty((n, 3))
+            self.passes.correction(state.x, V_fluid, state.is_wall, offsets, neighbours, self.box, self.params, L)
+            self.passes.density_gradient(state.x, rho, V_fluid, L, state.is_wall, offsets, neighbours, self.box,
+                                         self.params, G)
         self.passes.continuity(state.x, state.v, state.m, rho, V, state.is_wall, offsets, neighbours, self.box,
-                               g, self.params, drho, D)
+                               g, self.params, G, drho, D)
         return drho, (D if self.flags.diffusion else None)
 
     def acceleration(self, state: State) -> np.ndarray:

@@ -25,7 +25,7 @@ VISCOSITY_CODES = {None: NO_VISCOSITY, **{name: code for code, name in enumerate
 LAPLACIAN, MORRIS, ARTIFICIAL = (VISCOSITY_CODES[name] for name in ("laplacian", "morris", "artificial"))
 # Density diffusion models likewise; 0 = none.
 DIFFUSION_CODES = {None: 0, **{name: code for code, name in enumerate(registry.DIFFUSION_MODELS, 1)}}
-MOLTENI, FOURTAKAS = (DIFFUSION_CODES[name] for name in ("molteni", "fourtakas"))
+MOLTENI, FOURTAKAS, ANTUONO = (DIFFUSION_CODES[name] for name in ("molteni", "fourtakas", "antuono"))
 
 
 class Flags(NamedTuple):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from sph.reference.correction import correction_matrices
 from sph.reference.pairs import Pairs
 
 
@@ -45,6 +46,27 @@ def diffusion_fourtakas(pairs: Pairs, rho: np.ndarray, V: np.ndarray, is_wall: n
     in Tait balance is not diffused, where Molteni's term pulls it towards uniform density."""
     hydrostatic = rho0 * ((1.0 + rho0 * -(pairs.dx @ g) / k) ** (1.0 / gamma) - 1.0)
     return _diffusion(pairs, rho[pairs.j] - rho[pairs.i] - hydrostatic, V, is_wall, delta, h, c0)
+
+
+def renormalised_gradient(pairs: Pairs, rho: np.ndarray, V: np.ndarray, L: np.ndarray) -> np.ndarray:
+    """grad rho_i^L = sum_j (rho_j - rho_i) L_i gradW_ij V_j, L_i the Bonet & Lok matrix
+    (reference/correction.py) of the same neighbours: exact for a linear density field (Antuono et al.
+    2010). The diffusion passes V = 0 for walls, so both sums run over fluid neighbours."""
+    terms = ((rho[pairs.j] - rho[pairs.i]) * V[pairs.j])[:, None] * np.einsum("pab,pb->pa", L[pairs.i], pairs.gradW)
+    return pairs.sum_j(terms)
+
+
+def diffusion_antuono(pairs: Pairs, rho: np.ndarray, V: np.ndarray, is_wall: np.ndarray,
+                      delta: float, h: float, c0: float) -> np.ndarray:
+    """Molteni's term with rho_j - rho_i less 1/2 (grad rho_i^L + grad rho_j^L) . x_ji, the part of the
+    difference a linear density field explains (Antuono et al. 2010, Comput. Phys. Commun. 181, 532,
+    eq. 8): a smooth field is left alone to second order, and the hydrostatic column's linear density
+    step too, without naming gravity. Over fluid pairs, like the others; the gradient and its matrix L_i
+    over fluid neighbours (the wall particles' density is the wall model's, not the fluid's)."""
+    V_fluid = np.where(is_wall, 0.0, V)
+    G = renormalised_gradient(pairs, rho, V_fluid, correction_matrices(pairs, V_fluid, is_wall))
+    linear = 0.5 * np.einsum("pk,pk->p", G[pairs.i] + G[pairs.j], -pairs.dx)  # . x_ji
+    return _diffusion(pairs, rho[pairs.j] - rho[pairs.i] - linear, V, is_wall, delta, h, c0)
 
 
 def _diffusion(pairs: Pairs, difference: np.ndarray, V: np.ndarray, is_wall: np.ndarray,

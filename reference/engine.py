@@ -21,7 +21,8 @@ from sph.core.scene import Scene, Viscosity
 from sph.core.state import State, ball_count, state_bytes
 from sph.reference import forces
 from sph.reference.correction import correction_matrices, corrected_pairs
-from sph.reference.density import continuity_rate, diffusion_fourtakas, diffusion_molteni, summation_density
+from sph.reference.density import (continuity_rate, diffusion_antuono, diffusion_fourtakas, diffusion_molteni,
+                                   summation_density)
 from sph.reference.eos import tait_pressure
 from sph.reference.forces import Fields
 from sph.reference.integrate import INTEGRATORS
@@ -211,6 +212,8 @@ class ReferenceEngine:
             return diffusion_fourtakas(pairs, rho, V, state.is_wall, diffusion.delta, h, scene.c0,
                                        self.gravity_at(state.t), scene.fluid.rho0, scene.k,
                                        scene.effects.pressure.gamma)
+        if diffusion.model == "antuono":
+            return diffusion_antuono(pairs, rho, V, state.is_wall, diffusion.delta, h, scene.c0)
         raise ValueError(f"the reference engine has no density diffusion {diffusion.model!r}; "
                          f"registered: {', '.join(registry.DIFFUSION_MODELS)}")
 

@@ -45,6 +45,8 @@ REMEDIES = {
     "continuity": {"discretisation": {"density": "continuity"}},
     "continuity+fourtakas": {"discretisation": {"density": "continuity"},
                              "effects": {"density_diffusion": {"model": "fourtakas", "delta": 0.1}}},
+    "continuity+antuono": {"discretisation": {"density": "continuity"},
+                           "effects": {"density_diffusion": {"model": "antuono", "delta": 0.1}}},
     "kernel_correction": {"effects": {"kernel_correction": {"model": "bonet_lok"}}},
     "velocity_damping": {"effects": {"damped_start": {"model": "velocity", "duration": 1.0, "rate": 10.0}}},
     "particle_shifting": {"effects": {"particle_shifting": {"model": "sun2017"}}},

@@ -108,6 +108,8 @@ DIFFUSION_MODELS: dict[str, Method] = _by_name(
            needs=("delta",), needs_effects=("pressure",)),
     Method("fourtakas", "Fourtakas et al. (2019): Molteni's term less the hydrostatic density difference",
            needs=("delta",), needs_effects=("pressure", "gravity")),
+    Method("antuono", "Antuono et al. (2010): Molteni's term less the renormalised density gradients' linear part, "
+           "(rho_j - rho_i) - 1/2 (grad rho_i^L + grad rho_j^L) . x_ji", needs=("delta",), needs_effects=("pressure",)),
 )
 CORRECTIONS: dict[str, Method] = _by_name(
     Method("bonet_lok", "Bonet & Lok (1999): L_i gradW_ij in the pressure term, L_i = (sum_j V_j x_ji (x) gradW_ij)^-1",

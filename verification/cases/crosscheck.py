@@ -56,7 +56,7 @@ QUICK = {
 # gravity, walls) rather than as a full product; a row the scene validation refuses is not drawn.
 REMEDY_FACTORS = {
     "discretisation.density": ("summation", "continuity"),
-    "effects.density_diffusion": (None, "molteni", "fourtakas"),
+    "effects.density_diffusion": (None, "molteni", "fourtakas", "antuono"),
     "effects.kernel_correction": (None, "bonet_lok"),
     "effects.damped_start": (None, "gravity_ramp", "velocity"),
     "effects.particle_shifting": (None, "sun2017"),
