@@ -74,7 +74,7 @@ class FastEngine:
         self.skin = SKIN * self.support
         self._no_correction = np.zeros((1, 9))  # the forces' L argument without kernel correction
         self._none = np.zeros((1, 3))  # an output array a scene without the effect never writes
-        self.book = WorkBook(scene_work_terms(scene.effects))  # the energy budget (sph/core/budget.py)
+        self.book = WorkBook(scene_work_terms(scene.effects, scene.walls is not None))  # the energy budget (sph/core/budget.py)
         self._cache: dict | None = None
         self.rebuilds = 0
         self.last_rho: np.ndarray | None = None  # density of the latest acceleration, in state order
@@ -140,8 +140,8 @@ class FastEngine:
 
     # -- steps 1-3 ------------------------------------------------------------------------------
     def _rates(self, state: State, offsets, neighbours, with_rate: bool = False):
-        """rho, p, a, (with_rate and continuity density) d rho/dt, and the viscosity's share of a (None
-        without viscosity) of the (cell-sorted) state over the neighbour list."""
+        """rho, p, a, (with_rate and continuity density) d rho/dt, and the shares of a that the energy budget
+        books (the viscosity's, the walls', by name) of the (cell-sorted) state over the neighbour list."""
         passes, params, flags = self.passes, self.params, self.flags
         n, dim = state.x.shape
         g = gravity_ramp(state.t, self.ramp) * self.g
@@ -162,6 +162,7 @@ class FastEngine:
         drho = self._density_rate(state, offsets, neighbours, rho, V, g)[0] if with_rate and flags.continuity else None
         a = np.empty((n, dim))
         a_visc = np.empty((n, dim)) if flags.viscosity else self._none
+        a_wall = np.empty((n, dim)) if flags.walls else self._none
         L = self._no_correction
         if flags.correction:
             L = np.empty((n, 9))
@@ -169,8 +170,13 @@ class FastEngine:
         if flags.damping:
             params = params._replace(zeta=velocity_damping_rate(state.t, self.damping.rate, self.damping.duration))
         passes.forces(state.x, v, state.m, rho, p, V, p_over_rho2, state.is_wall, offsets, neighbours,
-                      self.box, g, params, L, a, a_visc)
-        return rho, p, a, drho, (a_visc if flags.viscosity else None)
+                      self.box, g, params, L, a, a_visc, a_wall)
+        shares = {}  # the energy budget's: the viscosity's and the walls' shares of a
+        if flags.viscosity:
+            shares["viscosity"] = a_visc
+        if flags.walls:
+            shares["walls"] = a_wall
+        return rho, p, a, drho, shares
 
     def _density_rate(self, state: State, offsets, neighbours, rho, V, g) -> tuple[np.ndarray, np.ndarray | None]:
         """d rho/dt and, with density diffusion, its diffusion term D alone."""
@@ -190,16 +196,16 @@ class FastEngine:
     def acceleration(self, state: State) -> np.ndarray:
         """Steps 1-3; may sort the state into cell order first (the caller re-reads its arrays). The
         energy budget is given the shares of the viscosity and of the damped start."""
-        rho, _, a, _, a_visc = self._rates(state, *self._neighbours(state))
+        rho, _, a, _, shares = self._rates(state, *self._neighbours(state))
         self.last_rho = rho  # for the run driver's watchdog
-        self.book.forces(self._power_sums(state, a, a_visc))
+        self.book.forces(self._power_sums(state, a, shares))
         return a
 
-    def _power_sums(self, state: State, a: np.ndarray, a_visc: np.ndarray | None) -> dict[str, tuple[float, float]]:
+    def _power_sums(self, state: State, a: np.ndarray, shares: dict[str, np.ndarray]) -> dict[str, tuple[float, float]]:
         """(sum m a_k . v, sum m a_k . a) over the fluid for the terms whose work the budget books: the
-        viscosity's a_k, and the damped start's, -zeta(t) v_i plus the gravity the ramp holds back,
-        (f(t) - 1) g (fast/budget.py's loop, without building a_k)."""
-        out = {} if a_visc is None else {"viscosity": power_sums(state.m, state.is_wall, a_visc, state.v, a)}
+        shares the forces pass gave (viscosity, walls), and the damped start's, -zeta(t) v_i plus the
+        gravity the ramp holds back, (f(t) - 1) g (fast/budget.py's loop, without building a_k)."""
+        out = {name: power_sums(state.m, state.is_wall, a_k, state.v, a) for name, a_k in shares.items()}
         if self.scene.effects.damped_start is not None:
             zeta = velocity_damping_rate(state.t, self.damping.rate, self.damping.duration) if self.damping else 0.0
             vv, va = power_sums(state.m, state.is_wall, state.v, state.v, a)

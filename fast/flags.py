@@ -44,6 +44,7 @@ class Flags(NamedTuple):
     damping: bool      # the damped start's velocity damping
     correction: bool   # kernel gradient correction of the pressure term
     shifting: bool     # particle shifting after each step
+    walls: bool        # wall particles under a pressure: the forces pass gives their share (energy budget)
 
 
 class Params(NamedTuple):
@@ -77,7 +78,8 @@ def flags_for(scene: Scene) -> Flags:
                  diffusion=DIFFUSION_CODES[diffusion.model if diffusion else None],
                  damping=effects.velocity_damping is not None,
                  correction=effects.kernel_correction is not None and pressure is not None,
-                 shifting=effects.particle_shifting is not None)
+                 shifting=effects.particle_shifting is not None,
+                 walls=scene.walls is not None and pressure is not None)
 
 
 def params_for(scene: Scene) -> Params:

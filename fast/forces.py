@@ -111,14 +111,15 @@ def compile_forces(flags: Flags) -> Callable:
     KERNEL, DIM = flags.kernel, flags.dim
     PX, PY, PZ = flags.periodic
     LECTURE, PRESSURE, GRAVITY, VISCOSITY = flags.lecture, flags.pressure, flags.gravity, flags.viscosity
-    DAMPING, CORRECTION = flags.damping, flags.correction
+    DAMPING, CORRECTION, WALLS = flags.damping, flags.correction, flags.walls
 
     @numba.njit(cache=True, parallel=True, fastmath=FASTMATH)
-    def forces(x, v, m, rho, p, V, p_over_rho2, is_wall, offsets, neighbours, box, g, params, L, a, a_visc):
+    def forces(x, v, m, rho, p, V, p_over_rho2, is_wall, offsets, neighbours, box, g, params, L, a, a_visc, a_wall):
         """a_i = gravity + pressure term + viscosity term for every fluid particle i, 0 for walls
         (``v`` holds the velocities the wall model gives the wall particles; ``L`` the kernel
         correction matrices, used with CORRECTION only: the pressure term along L_i x_ij); with a
-        viscosity, ``a_visc`` gets its share of a_i (the energy budget's, sph/core/budget.py)."""
+        viscosity, ``a_visc`` gets its share of a_i, and with wall particles ``a_wall`` the walls' own share
+        of the pressure term (the energy budget's, sph/core/budget.py)."""
         h, norm, support2 = params.h, params.norm, params.support2
         mu, alpha, c0 = params.mu, params.alpha, params.c0
         grad_norm = norm / (h * h)  # W'/r = C_d / h^(d+2) * (w'/q)
@@ -130,11 +131,16 @@ def compile_forces(flags: Flags) -> Callable:
             s0 = 0.0  # the viscosity's share
             s1 = 0.0
             s2 = 0.0
+            w0 = 0.0  # the walls' own share of the pressure term
+            w1 = 0.0
+            w2 = 0.0
             if is_wall[i]:
                 for comp in range(DIM):
                     a[i, comp] = 0.0
                     if VISCOSITY != 0:
                         a_visc[i, comp] = 0.0
+                    if WALLS:
+                        a_wall[i, comp] = 0.0
                 continue
             rho_i = rho[i]
             V_i = V[i]
@@ -162,6 +168,19 @@ def compile_forces(flags: Flags) -> Callable:
                         a2 += c_p * (L[i, 6] * d0 + L[i, 7] * d1 + L[i, 8] * d2)
                     else:
                         coef += c_p
+                    if WALLS and is_wall[j]:  # the p_j half alone (reference/forces.py: wall_pressure)
+                        if LECTURE:
+                            c_w = pressure_lecture(0.0, V_i, p[j], V[j], rho_i, dW_r)
+                        else:
+                            c_w = pressure_monaghan(m[j], 0.0, p_over_rho2[j], dW_r)
+                        if CORRECTION:
+                            w0 += c_w * (L[i, 0] * d0 + L[i, 1] * d1 + L[i, 2] * d2)
+                            w1 += c_w * (L[i, 3] * d0 + L[i, 4] * d1 + L[i, 5] * d2)
+                            w2 += c_w * (L[i, 6] * d0 + L[i, 7] * d1 + L[i, 8] * d2)
+                        else:
+                            w0 += c_w * d0
+                            w1 += c_w * d1
+                            w2 += c_w * d2
                 if VISCOSITY == LAPLACIAN:
                     lapW = (d2w + (DIM - 1) * dw_q) * grad_norm  # W'' + (d-1) W'/r
                     if LECTURE:
@@ -207,5 +226,11 @@ def compile_forces(flags: Flags) -> Callable:
                     a_visc[i, 1] = s1
                 if DIM > 2:
                     a_visc[i, 2] = s2
+            if WALLS:
+                a_wall[i, 0] = w0
+                if DIM > 1:
+                    a_wall[i, 1] = w1
+                if DIM > 2:
+                    a_wall[i, 2] = w2
 
     return forces

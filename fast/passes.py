@@ -33,7 +33,7 @@ class Passes(NamedTuple):
     continuity: Callable    # (x, v, m, rho, V, is_wall, offsets, neighbours, box, g, params, G, drho, D)
     density_gradient: Callable  # Antuono: (x, rho, V, L, is_wall, offsets, neighbours, box, params, G)
     correction: Callable    # (x, V, is_wall, offsets, neighbours, box, params, L)
-    forces: Callable        # (x, v, m, rho, p, V, p_over_rho2, is_wall, offsets, neighbours, box, g, params, L, a, a_visc)
+    forces: Callable        # (x, v, m, rho, p, V, p_over_rho2, is_wall, offsets, neighbours, box, g, params, L, a, a_visc, a_wall)
     interpolate: Callable   # (points, x, V, values, cell_lower, edge, count, start, periodic, box, params, out, shepard)
     shifting: Callable      # (x, m, is_wall, offsets, neighbours, box, params, scale, W_dx, dr)
 

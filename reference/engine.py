@@ -132,7 +132,7 @@ class ReferenceEngine:
         self.ramp = scene.effects.gravity_ramp  # the gravity ramp's duration T, or None
         self.continuity = disc.density == "continuity"
         self.last_rho: np.ndarray | None = None  # density of the latest acceleration, in state order
-        self.book = WorkBook(scene_work_terms(scene.effects))  # the energy budget (sph/core/budget.py)
+        self.book = WorkBook(scene_work_terms(scene.effects, scene.walls is not None))  # the energy budget (sph/core/budget.py)
 
     def check_size(self, n: int) -> None:
         """Refuse N > MAX_PARTICLES with the memory and time the O(N^2) search would take."""
@@ -229,16 +229,22 @@ class ReferenceEngine:
 
     def evaluate(self, state: State) -> Evaluation:
         """Lecture steps 1-3 at the state's x and v. Pure: the state is not changed."""
+        return self._evaluate(state)[0]
+
+    def _evaluate(self, state: State) -> tuple[Evaluation, Pairs, Fields]:
+        """``evaluate``, with the pairs and the fields it used (for the energy budget's wall term)."""
         self.check_size(state.n)
         pairs = self.find_pairs(state)
         rho, p = self.density_and_pressure(pairs, state)
         rho, p, v = self.walls(pairs, state, rho, p)
-        terms = self.accelerations(pairs, self.fields(pairs, state, rho, p, v))
+        fields = self.fields(pairs, state, rho, p, v)
+        terms = self.accelerations(pairs, fields)
         a = sum(terms.values()) if terms else np.zeros_like(state.x)
         a = np.where(state.is_wall[:, None], 0.0, a)  # walls do not move
-        return Evaluation(rho=rho, p=p, a=a, terms=terms, pairs=len(pairs),
-                          drho=self.pair_density_rate(pairs, state, rho),
-                          fill=summation_density(pairs, state.m) / self.scene.fluid.rho0)
+        ev = Evaluation(rho=rho, p=p, a=a, terms=terms, pairs=len(pairs),
+                        drho=self.pair_density_rate(pairs, state, rho),
+                        fill=summation_density(pairs, state.m) / self.scene.fluid.rho0)
+        return ev, pairs, fields
 
     def fields(self, pairs: Pairs, state: State, rho: np.ndarray, p: np.ndarray, v: np.ndarray) -> Fields:
         """The inputs of step 3, with the correction matrices L_i where the scene corrects the kernel."""
@@ -249,11 +255,15 @@ class ReferenceEngine:
 
     def acceleration(self, state: State) -> np.ndarray:
         """Steps 1-3 for the integrator; the energy budget is given each term's share."""
-        ev = self.evaluate(state)
+        ev, pairs, fields = self._evaluate(state)
         self.last_rho = ev.rho  # for the run driver's watchdog
         fluid = state.fluid
-        self.book.forces({name: power_sums(state.m, fluid, a_k, state.v, ev.a)
-                          for name, a_k in self.nonconservative(ev.terms, state.t).items()})
+        shares = self.nonconservative(ev.terms, state.t)
+        if "walls" in self.book.terms:
+            corrected = corrected_pairs(pairs, fields.L) if fields.L is not None else pairs
+            shares["walls"] = forces.wall_pressure(corrected, fields, state.is_wall,
+                                                   self.scene.discretisation.formulation == "lecture")
+        self.book.forces({name: power_sums(state.m, fluid, a_k, state.v, ev.a) for name, a_k in shares.items()})
         return ev.a
 
     def nonconservative(self, terms: dict[str, np.ndarray], t: float) -> dict[str, np.ndarray]:

@@ -73,6 +73,18 @@ def pressure_monaghan(pairs: Pairs, f: Fields) -> np.ndarray:
     return -pairs.sum_j(coefficient[:, None] * pairs.gradW)
 
 
+def wall_pressure(pairs: Pairs, f: Fields, is_wall: np.ndarray, lecture: bool) -> np.ndarray:
+    """The wall particles' own share of the pressure term (the energy budget's ``walls``, sph/core/budget.py):
+    a_i = -sum_{j wall} m_j p_j/rho_j^2 gradW_ij (monaghan), -sum_{j wall} 1/2 p_j V_j gradW_ij / rho_i
+    (lecture); ``pairs`` as the pressure term sees them (corrected where the scene corrects the kernel)."""
+    j = pairs.j
+    if lecture:
+        coefficient = np.where(is_wall[j], 0.5 * f.p[j] * f.V[j] / f.rho[pairs.i], 0.0)
+    else:
+        coefficient = np.where(is_wall[j], f.m[j] * f.p[j] / f.rho[j] ** 2, 0.0)
+    return -pairs.sum_j(coefficient[:, None] * pairs.gradW)
+
+
 def viscosity_laplacian(pairs: Pairs, f: Fields, mu: float) -> np.ndarray:
     """f_i = sum_j mu/2 (v_j V_j - v_i V_i) lapW_ij (lecture step 3, last term); a_i = f_i / rho_i."""
     i, j = pairs.i, pairs.j

@@ -114,12 +114,14 @@ def test_the_dam_break_budget_closes_and_the_report_says_so(tmp_path):
 
 def test_each_scene_books_only_its_own_terms():
     """A scene without the effects books nothing (simulate only the effects a scene calls for)."""
-    plain = load_scene(ROOT / "scenes" / "hydrostatic_2d.toml", {"effects.viscosity": None})
-    assert scene_work_terms(plain.effects) == ()
+    inviscid = load_scene(ROOT / "scenes" / "taylor_green_2d.toml", {"effects.viscosity": None})
+    assert scene_work_terms(inviscid.effects, inviscid.walls is not None) == ()
+    column = load_scene(ROOT / "scenes" / "hydrostatic_2d.toml", {"effects.viscosity": None})
+    assert scene_work_terms(column.effects, column.walls is not None) == ("walls",)
     remedied = load_scene(ROOT / "scenes" / "taylor_green_2d.toml", {
         "discretisation.density": '"continuity"', "effects.density_diffusion": '{model = "molteni", delta = 0.1}',
         "effects.particle_shifting": '{model = "sun2017"}'})
-    assert scene_work_terms(remedied.effects) == ("viscosity", "diffusion", "shifting")
+    assert scene_work_terms(remedied.effects, False) == ("viscosity", "diffusion", "shifting")
     with pytest.raises(ValueError, match="no work term"):
         WorkBook(("pressure",))
 

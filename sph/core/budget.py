@@ -4,22 +4,26 @@ The semi-discrete system of gravity, the pressure term and summation (or continu
 conserves E = kinetic + gravitational + internal (docs/physics.md, the energy budget); every other
 term moves energy in or out, and the budget books what it moved:
 
-    E(t) - E(0) = W_viscosity + W_damped_start + W_diffusion + W_shifting + residual
+    E(t) - E(0) = W_viscosity + W_damped_start + W_walls + W_diffusion + W_shifting + residual
 
 - ``viscosity``: W = sum over kicks of c dt sum_i m_i a_i^visc . (v_i + c dt a_i / 2), the term's
   share of the kinetic energy change of the kick v_i += c dt a_i (exact: the shares of all terms add
   up to the kick's change to round-off, for any integrator, since every kick is linear in a).
 - ``damped_start``: the same for the damping -zeta(t) v_i and for the gravity the ramp holds back,
   (f(t) - 1) g (the gravitational energy is that of the full g).
+- ``walls``: the same for the wall particles' own share of the pressure term on the fluid, the
+  p_j / rho_j^2 half of a fluid-wall pair (-sum_{j wall} m_j p_j / rho_j^2 gradW_ij; in the lecture
+  formulation its 1/2 p_j V_j / rho_i): the p_i half is the fluid's internal energy, this half belongs
+  to no energy of the fluid, and the wall model (dummy or Adami) sets p_j. Walls at rest do no work
+  in the continuum; this is how much the discrete wall does.
 - ``diffusion``: W = sum over density updates of c dt sum_i m_i (p_i / rho_i^2) D_i, the internal
   energy that delta-SPH's diffusion D_i adds (de_i = p_i / rho_i^2 d rho_i).
 - ``shifting``: the gravitational energy change -sum_i m_i g . dr_i of the shift dr_i (with
   continuity density the shift leaves rho, so that is all of it; with summation density the shift also
   changes the density, and that internal energy change stays in the residual).
 
-The residual is what the budget does not book: the time integration's error, the work of the wall
-particles' own pressure on the fluid (its p_j / rho_j^2 half of the fluid-wall pairs), the
-asymmetry of a corrected kernel. Only scalars are kept between calls (sums over the fluid), so the
+The residual is what the budget does not book: the time integration's error, the asymmetry of a
+corrected kernel, and with summation density a shift's change of the density. Only scalars are kept between calls (sums over the fluid), so the
 book does not depend on the particle order and a checkpoint carries it as a few numbers.
 """
 
@@ -27,7 +31,7 @@ from __future__ import annotations
 
 import numpy as np
 
-FORCE_TERMS = ("viscosity", "damped_start")  # work booked at the kicks
+FORCE_TERMS = ("viscosity", "damped_start", "walls")  # work booked at the kicks
 TERMS = FORCE_TERMS + ("diffusion", "shifting")
 
 
@@ -107,13 +111,16 @@ class WorkBook:
         self._diffusion_power = float(values[-1])
 
 
-def scene_work_terms(effects) -> tuple[str, ...]:
-    """The terms whose work a scene's effects book (sph.core.scene.Effects)."""
+def scene_work_terms(effects, has_walls: bool) -> tuple[str, ...]:
+    """The terms whose work a scene books: its effects' (sph.core.scene.Effects), and with wall particles
+    and a pressure the walls' pressure."""
     terms = []
     if effects.viscosity is not None:
         terms.append("viscosity")
     if effects.damped_start is not None:
         terms.append("damped_start")
+    if has_walls and effects.pressure is not None:
+        terms.append("walls")
     if effects.density_diffusion is not None:
         terms.append("diffusion")
     if effects.particle_shifting is not None:

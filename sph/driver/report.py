@@ -170,8 +170,8 @@ def budget_lines(result: RunResult) -> list[str]:
     b = result.summary["energy_budget"]
     rows = ["\n## Energy budget\n",
             "E(t) - E(0) (kinetic + gravitational + internal) = the work of the terms that do not conserve "
-            "energy + a residual (the time integration's error, the wall particles' own pressure, a "
-            "corrected kernel's asymmetry; docs/physics.md, the energy budget).\n",
+            "energy (`walls`: the wall particles' own share of the pressure term) + a residual (the time "
+            "integration's error, a corrected kernel's asymmetry; docs/physics.md, the energy budget).\n",
             "| item | value [J per unit depth^(3-d)] |", "|---|---|"]
     rows += [f"| work of {k[5:].replace('_', ' ')}, to the end | {v:.6g} |" for k, v in b.items() if k.startswith("work_")]
     rows += [f"| residual at the end | {b['residual_end']:.6g} |",

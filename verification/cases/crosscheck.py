@@ -128,7 +128,7 @@ def run(ctx: Context) -> Outcome:
         checks.append(Check(f"{name}_positions_50_steps", r.positions, RTOL_POSITIONS))
         if continuity:
             checks.append(Check(f"{name}_density_50_steps", r.density, RTOL_POSITIONS, note="of rho0"))
-        booked = bool(scene_work_terms(scene.effects))
+        booked = bool(scene_work_terms(scene.effects, scene.walls is not None))
         if booked:
             checks.append(Check(f"{name}_work_50_steps", r.work, RTOL_POSITIONS,
                                 note="the energy budget's work, of max(|W|, kinetic energy)"))

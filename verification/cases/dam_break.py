@@ -14,10 +14,10 @@ up it and falls back as an overturning wave. Checks:
 - the surge front Z = x_front/a against the measured T = t sqrt(2 g / a): the mean relative error over
   the measurements with 1 <= T <= 3, below 10 % (the bound in the data file). x_front is the
   largest x of a fluid particle plus dx/2 (each particle stands for a dx-wide slice of water);
-- the energy budget closes: from t = 0.1 s on, |E(t) - E(0) - W_viscosity(t)| (sph/core/budget.py: the
-  artificial viscosity's booked work) at every output below 1 % of the potential energy released over
-  the run. The viscosity takes nearly all of it; the residual is the time integration's error and the
-  work of the wall particles' own pressure.
+- the energy budget closes: from t = 0.1 s on, |E(t) - E(0) - W_viscosity(t) - W_walls(t)|
+  (sph/core/budget.py: the artificial viscosity's and the wall particles' pressure's booked work) at
+  every output below 1 % of the potential energy released over the run. The viscosity takes nearly
+  all of it; the residual is the time integration's error.
 
 Data: verification/data/martin_moyce_1952.toml (Martin & Moyce 1952, Phil. Trans. R. Soc. A 244, 312,
 n^2 = 2; Koshizuka & Oka 1996 beside it for the plot), copied from the project brief with its header.
@@ -41,7 +41,7 @@ WHAT = ("Water column a x 2a (a = 1 m) released in a 4a x 3a tank (scenes/dam_br
         "below 3 % at every output, that no fluid particle leaves the tank, and that the surge-front "
         "position x/a follows Martin & Moyce's measurements (mean relative error over 1 <= T <= 3 below 10 %, "
         "T = t sqrt(2 g / a)), and that the energy budget closes: from t = 0.1 s on, E(t) - E(0) less the "
-        "viscosity's booked work within 1 % of the potential energy released over the run.")
+        "booked work (viscosity, walls) within 1 % of the potential energy released over the run.")
 
 SCENE = SCENES / "dam_break_2d.toml"
 DATA = Path(__file__).resolve().parents[1] / "data" / "martin_moyce_1952.toml"
@@ -114,7 +114,7 @@ def run(ctx: Context) -> Outcome:
         Check("front_error", err, BOUNDS["front_error"],
               note=f"mean |Z - Z_exp| / Z_exp over Martin & Moyce's {len(rel)} points with 1 <= T <= 3"),
         Check("energy_budget", budget, BOUNDS["budget"],
-              note=f"max |E - E(0) - W_visc| from t = {BUDGET_FROM:g} s, of the {released:.0f} J/m released; the "
+              note=f"max |E - E(0) - W_visc - W_walls| from t = {BUDGET_FROM:g} s, of the {released:.0f} J/m released; the "
                    f"viscosity took {viscous:.0f} J/m ({100 * viscous / released:.1f} %)"),
     ]
     m = data["martin_moyce_n2_2"]
