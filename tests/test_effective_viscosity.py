@@ -18,17 +18,16 @@ from sph.verification.cases import effective_viscosity as ev
 def test_the_viscosity_a_scene_stands_for():
     dam = sph.load_scene(SCENES / "dam_break_2d.toml")
     # Monaghan (2005): alpha h c0 / (2 (d + 2)), 2-D: / 8
-    assert dam.kinematic_viscosity == pytest.approx(0.1 * 1.3 * 0.0625 * 125.2 / 8, rel=1e-12)
+    assert dam.kinematic_viscosity == pytest.approx(0.05 * 1.3 * 0.0625 * 125.2 / 8, rel=1e-12)
     assert sph.load_scene(SCENES / "taylor_green_2d.toml").kinematic_viscosity == pytest.approx(0.01)
     inviscid = sph.load_scene(SCENES / "dam_break_2d.toml", {"effects.viscosity": None})
     assert inviscid.kinematic_viscosity is None
-    assert "numerical viscosity: artificial, alpha = 0.1" in what_ran(dam, "fast")
-    assert "0.127 m^2/s" in what_ran(dam, "fast")
+    assert "numerical viscosity: artificial, alpha = 0.05" in what_ran(dam, "fast")
+    assert "0.0636 m^2/s" in what_ran(dam, "fast")
 
 
 def test_the_shear_wave_keeps_the_scenes_settings_and_drops_the_rest():
-    scene = sph.load_scene(SCENES / "dam_break_2d.toml", {"discretisation.density": '"continuity"',
-                                                          "effects.density_diffusion": '{model="fourtakas"}'})
+    scene = sph.load_scene(SCENES / "dam_break_2d.toml")  # continuity density, Fourtakas diffusion
     wave = ev.shear_wave(scene)
     assert wave.discretisation == scene.discretisation and wave.time == scene.time
     assert wave.effects.viscosity == scene.effects.viscosity and wave.effects.pressure.c0 == scene.c0

@@ -148,8 +148,9 @@ def test_vtk_reads_every_vti_as_the_interpolation_of_the_npz_state(finished) -> 
         assert image.GetSpacing() == pytest.approx((scene.output.grid.spacing,) * 3)
         assert np.all(points[:, d:] == 0.0) and len(points) == np.prod(image.GetDimensions()) > 50
         snap = npz(folder, f"{k:05d}.npz")
+        carried = snap["rho"] if scene.discretisation.density == "continuity" else None  # rho is state then
         state = State(x=snap["x"], v=snap["v"], m=snap["m"], is_wall=snap["is_wall"], id=snap["id"],
-                      t=float(snap["t"]), step=int(snap["step"]))
+                      t=float(snap["t"]), step=int(snap["step"]), rho=carried)
         expected = engine.interpolate(state, np.ascontiguousarray(points[:, :d]), scene.output.grid.shepard)
         expected["velocity"] = padded(expected["velocity"])
         assert set(arrays) == set(expected)

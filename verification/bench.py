@@ -55,11 +55,14 @@ VARIANTS = ("default", "no_viscosity", "zero_viscosity", "flowing", *REMEDIES)
 
 
 def dam_break_table(dim: int, variant: str = "default") -> dict:
-    """The shipped 2-D dam break, or its 3-D extension (1 m deep column in a 1 m deep tank).
+    """The shipped 2-D dam break with the plain method (summation density, no diffusion: the
+    remedies are variants timed against it), or its 3-D extension (1 m deep column in a 1 m deep tank).
 
     Variants for the effects check: without the viscosity effect, or with it and alpha = 0 (both
     timed from random fluid velocities of 1 m/s rms, a flowing state)."""
     table = read_toml(SCENE, "scene file")
+    table["discretisation"].pop("density", None)
+    table["effects"].pop("density_diffusion", None)
     if variant == "no_viscosity":
         del table["effects"]["viscosity"]
     elif variant == "zero_viscosity":

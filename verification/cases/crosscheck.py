@@ -80,17 +80,30 @@ def remedy_scene(row: dict, quick: bool = False) -> Scene:
     """The dam break with one row of the remedy sweep (a gravity ramp of 50 steps' time, so that the
     cross-check's steps go through it and past it)."""
     overrides = {"discretisation.dx": REMEDY_DX[quick]}
+    shipped = read_toml(SCENES / REMEDY_BASE, "scene file")
     for key, level in row.items():
-        if key == "effects.density_diffusion" and level is not None:
+        if level is None:
+            if has_key(shipped, key):
+                overrides[key] = None  # off, although the shipped scene has it
+        elif key == "effects.density_diffusion":
             overrides[key] = f'{{model="{level}", delta=0.1}}'
-        elif key in ("effects.kernel_correction", "effects.particle_shifting") and level is not None:
+        elif key in ("effects.kernel_correction", "effects.particle_shifting"):
             overrides[key] = f'{{model="{level}"}}'
-        elif key == "effects.damped_start" and level is not None:
+        elif key == "effects.damped_start":
             rate = ", rate=50.0" if level == "velocity" else ""
             overrides[key] = f'{{model="{level}", duration=0.01{rate}}}'
-        elif level is not None:
+        else:
             overrides[key] = f'"{level}"'
     return sph.load_scene(SCENES / REMEDY_BASE, overrides)
+
+
+def has_key(table: dict, key: str) -> bool:
+    """Whether the dotted ``key`` is set in a scene table."""
+    for part in key.split("."):
+        if not isinstance(table, dict) or part not in table:
+            return False
+        table = table[part]
+    return True
 
 
 def remedy_name(row: dict) -> str:

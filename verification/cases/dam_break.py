@@ -1,23 +1,25 @@
 """Dam break in 2-D against Martin & Moyce (1952): a hard case through wall impact and overturning.
 
 A water column of width a = 1 m and height 2a is released in a 4a x 3a tank (scenes/dam_break_2d.toml:
-Adami walls, c0 = 20 sqrt(2 g 2a), artificial viscosity alpha = 0.1, negative pressure clamped).
+Adami walls, c0 = 20 sqrt(2 g 2a), delta-SPH: continuity density with Fourtakas et al. (2019)
+diffusion, delta = 0.1, and artificial viscosity alpha = 0.05, half what the plain method needs;
+negative pressure clamped).
 The run goes to t = 6 sqrt(a/g): the surge reaches the far wall near T = t sqrt(2 g/a) = 3.3, runs
 up it and falls back as an overturning wave. Checks:
 
 - the run completes (the watchdog would stop it with a diagnosis);
 - max (rho/rho0 - 1) over the fluid at every output below 3 %: the compression weak compressibility
   allows (c0 >= 10 U gives (U/c0)^2 = 1 % in steady flow; the impacts add water-hammer peaks
-  ~ U/c0 for a few particles). Free-surface particles have rho < rho0 from the kernel's missing
-  support (summation density), which is not compression and is not counted;
+  ~ U/c0 for a few particles). Only rho > rho0 counts: a density below rho0 (at the free surface
+  with summation density, from the kernel's missing support) is not compression;
 - no fluid particle ever outside the tank (particle penetration);
 - the surge front Z = x_front/a against the measured T = t sqrt(2 g / a): the mean relative error over
   the measurements with 1 <= T <= 3, below 10 % (the bound in the data file). x_front is the
   largest x of a fluid particle plus dx/2 (each particle stands for a dx-wide slice of water);
-- the energy budget closes: from t = 0.1 s on, |E(t) - E(0) - W_viscosity(t) - W_walls(t)|
-  (sph/core/budget.py: the artificial viscosity's and the wall particles' pressure's booked work) at
-  every output below 1 % of the potential energy released over the run. The viscosity takes nearly
-  all of it; the residual is the time integration's error.
+- the energy budget closes: from t = 0.1 s on, |E(t) - E(0) - W_viscosity(t) - W_walls(t) - W_diffusion(t)|
+  (sph/core/budget.py: the artificial viscosity's, the wall particles' pressure's and the density
+  diffusion's booked work) at every output below 1 % of the potential energy released over the run.
+  The viscosity takes most of it; the residual is the time integration's error.
 
 Data: verification/data/martin_moyce_1952.toml (Martin & Moyce 1952, Phil. Trans. R. Soc. A 244, 312,
 n^2 = 2; Koshizuka & Oka 1996 beside it for the plot), copied from the project brief with its header.
@@ -36,12 +38,12 @@ from sph.verification.case import SCENES, Check, Context, Outcome, markdown_tabl
 
 NAME = "dam_break"
 TITLE = "Dam break 2-D: stable through impact and overturning, surge front against Martin & Moyce (1952)"
-WHAT = ("Water column a x 2a (a = 1 m) released in a 4a x 3a tank (scenes/dam_break_2d.toml, fast engine) "
-        "to t = 6 sqrt(a/g). Checks that the run completes, that the compression max(rho/rho0 - 1) stays "
+WHAT = ("Water column a x 2a (a = 1 m) released in a 4a x 3a tank (scenes/dam_break_2d.toml, fast engine: "
+        "delta-SPH with Fourtakas diffusion, alpha = 0.05) to t = 6 sqrt(a/g). Checks that the run completes, that the compression max(rho/rho0 - 1) stays "
         "below 3 % at every output, that no fluid particle leaves the tank, and that the surge-front "
         "position x/a follows Martin & Moyce's measurements (mean relative error over 1 <= T <= 3 below 10 %, "
         "T = t sqrt(2 g / a)), and that the energy budget closes: from t = 0.1 s on, E(t) - E(0) less the "
-        "booked work (viscosity, walls) within 1 % of the potential energy released over the run.")
+        "booked work (viscosity, walls, diffusion) within 1 % of the potential energy released over the run.")
 
 SCENE = SCENES / "dam_break_2d.toml"
 DATA = Path(__file__).resolve().parents[1] / "data" / "martin_moyce_1952.toml"
@@ -50,6 +52,9 @@ PROFILES = {"quick": 0.1, "default": 0.05, "full": 0.025}  # dx: a/dx = 10, 20, 
 T_RANGE = (1.0, 3.0)
 BOUNDS = {"front_error": 0.10, "compression": 0.03, "outside": 0, "budget": 0.01}
 BUDGET_FROM = 0.1  # [s]: the budget is checked from here on
+# The shipped scene runs delta-SPH (continuity density, Fourtakas diffusion) at alpha = 0.05; the plain
+# method (the lecture's summation density) needs alpha = 0.1 to keep the compression below 3 %.
+PLAIN = {"discretisation.density": None, "effects.density_diffusion": None, "effects.viscosity.alpha": "0.1"}
 
 
 def measurements() -> dict[str, dict[str, np.ndarray]]:
@@ -114,7 +119,7 @@ def run(ctx: Context) -> Outcome:
         Check("front_error", err, BOUNDS["front_error"],
               note=f"mean |Z - Z_exp| / Z_exp over Martin & Moyce's {len(rel)} points with 1 <= T <= 3"),
         Check("energy_budget", budget, BOUNDS["budget"],
-              note=f"max |E - E(0) - W_visc - W_walls| from t = {BUDGET_FROM:g} s, of the {released:.0f} J/m released; the "
+              note=f"max |E - E(0) - sum W| from t = {BUDGET_FROM:g} s, of the {released:.0f} J/m released; the "
                    f"viscosity took {viscous:.0f} J/m ({100 * viscous / released:.1f} %)"),
     ]
     m = data["martin_moyce_n2_2"]

@@ -1,5 +1,6 @@
 """Dam break, the pressure on the far wall: a probe's acoustic noise, the impact peak, and the energy
-that the run must not create, plain and with delta-SPH (continuity density and Fourtakas diffusion).
+that the run must not create: plain (summation density, alpha = 0.1), with delta-SPH (continuity density
+and Fourtakas diffusion) at the same alpha, and as shipped (delta-SPH at alpha = 0.05).
 
 A probe on the far wall (x = 4a) at a tenth of the column height (y = 0.2 m; moved h into the fluid,
 as every probe on a wall face is) samples the Shepard-interpolated pressure every 1 ms. The impact
@@ -9,6 +10,11 @@ equation with density diffusion damps. Noise is the rms of the signal minus its 
 to rho0 g (2a), the column's hydrostatic floor pressure. The report gives the peak pressure and its
 time beside it, and the largest rise of the total energy above its start, relative to the potential
 energy released over the run (the clamped internal energy makes a free surface cost nothing).
+
+Measured (fast engine): at the shipped a/dx = 16 the noise is 14.3 % plain, 18.2 % with delta-SPH at
+alpha = 0.1 and 8.1 % as shipped (its impact peak, 533 kPa in one 1 ms sample, is the sharper for the
+smaller alpha); at a/dx = 40, 7.3 %, 1.8 % and 4.5 % (with particle shifting added to the shipped set,
+20.7 %): the 2 % that delta-SPH reaches at alpha = 0.1 is not reached at the shipped alpha.
 """
 
 from __future__ import annotations
@@ -17,26 +23,29 @@ import numpy as np
 
 from sph.driver.plotting import pyplot
 from sph.verification.case import SCENES, Check, Context, Outcome, markdown_table, save_figure, timed_simulation
+from sph.verification.cases.dam_break import PLAIN
 
 NAME = "dam_break_probe"
-TITLE = "Dam break: far-wall pressure probe (acoustic noise, impact peak) and the energy, plain and delta-SPH"
+TITLE = "Dam break: far-wall pressure probe (acoustic noise, impact peak) and the energy, plain, delta-SPH, shipped"
 WHAT = ("scenes/dam_break_2d.toml (a = 1 m, c0 = 20 sqrt(2 g 2a)) with a probe on the far wall at y = 0.2 m "
-        "sampled every 1 ms, plain (summation density, as shipped) and with delta-SPH (continuity density, "
-        "Fourtakas diffusion delta = 0.1). Acoustic noise: rms of the probe pressure minus its centred 21-sample "
+        "sampled every 1 ms: plain (summation density, alpha = 0.1), delta-SPH at the same alpha (continuity "
+        "density, Fourtakas diffusion delta = 0.1) and as shipped (delta-SPH, alpha = 0.05). Acoustic noise: rms of the probe pressure minus its centred 21-sample "
         "moving average, from 0.05 s after the water reaches the probe to the end, over rho0 g (2a). Bounds: "
         "the total energy never more than 1 % of the released potential energy above its start (every profile); "
-        "at a/dx = 40 (full profile) delta-SPH's noise below 2 % of rho0 g (2a) and at most half the plain one "
-        "(at the shipped a/dx = 16 delta-SPH is noisier than plain: 18.2 % against 14.2 %). "
+        "at a/dx = 40 (full profile) delta-SPH's noise at alpha = 0.1 below 2 % of rho0 g (2a) and at most half the "
+        "plain one (at the shipped a/dx = 16 delta-SPH at alpha = 0.1 is noisier than plain: 18.2 % against 14.2 %); "
+        "the shipped run's noise is reported beside them. "
         "a/dx = 8 (quick), 16 (default, the shipped dx), 40 (full).")
 
 SCENE = SCENES / "dam_break_2d.toml"
 PROBE = '[{point=[4.0, 0.2], every=0.001, fields=["p"], name="wall"}]'
-DELTA_SPH = {"discretisation.density": '"continuity"', "effects.density_diffusion": '{model="fourtakas", delta=0.1}'}
 DX = {"quick": 0.125, "default": 0.0625, "full": 0.025}
 WINDOW = 21            # samples of the centred moving average
 AFTER_IMPACT = 0.05    # s after the water reaches the probe
 BOUND_NOISE = 0.02     # of rho0 g (2a), at a/dx = 40
-GAIN = 2.0             # delta-SPH noise at most half the plain one
+GAIN = 2.0             # delta-SPH noise at most half the plain one (the same alpha)
+# (tag, overrides): the remedy's own effect at the plain method's alpha, and the scene as shipped
+RUNS = (("plain", PLAIN), ("delta_sph", {"effects.viscosity.alpha": "0.1"}), ("shipped", {}))
 BOUND_ENERGY = 0.01    # of the released potential energy
 
 
@@ -85,7 +94,7 @@ def run(ctx: Context) -> Outcome:
     dx = DX[ctx.profile]
     base = {"discretisation.dx": repr(dx), "output.every": "0.1", "output.probe": PROBE}
     runs, rows, metrics, seconds = {}, [], {}, {}
-    for tag, extra in (("plain", {}), ("delta_sph", DELTA_SPH)):
+    for tag, extra in RUNS:
         scene, result, seconds[tag] = timed_simulation(SCENE, {**base, **extra}, ctx.engine)
         r = runs[tag] = analyse(scene, result)
         metrics[tag] = {k: v for k, v in r.items() if not isinstance(v, np.ndarray)} | {"seconds": seconds[tag],
@@ -95,17 +104,18 @@ def run(ctx: Context) -> Outcome:
                      result.steps, f"{seconds[tag]:.0f}"])
     plain, delta = runs["plain"], runs["delta_sph"]
     a_over_dx = 1.0 / dx
-    checks = [Check("plain_energy_rise", plain["energy_rise_fraction"], BOUND_ENERGY,
-                    note=f"{plain['energy_rise']:.1f} J/m above the start, of {plain['released']:.0f} J/m released"),
-              Check("delta_sph_energy_rise", delta["energy_rise_fraction"], BOUND_ENERGY,
-                    note=f"{delta['energy_rise']:.1f} J/m above the start, of {delta['released']:.0f} J/m released")]
+    checks = [Check(f"{tag}_energy_rise", r["energy_rise_fraction"], BOUND_ENERGY,
+                    note=f"{r['energy_rise']:.1f} J/m above the start, of {r['released']:.0f} J/m released")
+              for tag, r in runs.items()]
     if ctx.profile == "full":  # the remedy's gain is a fine-resolution one (at a/dx 16 it adds noise: notes)
         checks.append(Check("noise_gain", plain["noise"] / delta["noise"], GAIN, sense=">=",
                             note=f"plain {100 * plain['noise']:.2f} %, delta-SPH {100 * delta['noise']:.2f} %"))
         checks.append(Check("delta_sph_noise", delta["noise"], BOUND_NOISE, note="of rho0 g (2a), a/dx = 40"))
     metrics["time_ratio"] = seconds["delta_sph"] / seconds["plain"]
+    metrics["shipped_time_ratio"] = seconds["shipped"] / seconds["plain"]
     table = markdown_table(["run", "noise [% of rho0 g 2a]", "noise with the impact [%]", "peak [kPa]", "peak at [s]",
                             "water at the probe [s]", "energy rise [J/m]", "released [J/m]", "steps", "wall [s]"], rows)
-    notes = (f"a/dx = {a_over_dx:g}. Delta-SPH costs {metrics['time_ratio']:.2f} x the plain run's wall time "
-             f"(one thread each). The peak is the probe's largest sample (1 ms apart), not smoothed.")
+    notes = (f"a/dx = {a_over_dx:g}. Delta-SPH costs {metrics['time_ratio']:.2f} x the plain run's wall time at "
+             f"alpha = 0.1, {metrics['shipped_time_ratio']:.2f} x as shipped. The shipped run's noise: "
+             f"{100 * runs['shipped']['noise']:.2f} % of rho0 g (2a). The peak is the probe's largest sample (1 ms apart), not smoothed.")
     return Outcome(checks=checks, table=table, figures=[plot(ctx, runs)], metrics=metrics, notes=notes)

@@ -26,6 +26,7 @@ from sph.core.scene import Scene, parse_scene, scene_table
 from sph.driver.plotting import pyplot
 from sph.driver.result import RunResult
 from sph.verification.case import SCENES, Check, Context, Outcome, markdown_table, save_figure, single_thread
+from sph.verification.cases.dam_break import PLAIN
 
 NAME = "effective_viscosity"
 TITLE = "Effective viscosity: a decaying shear wave at a scene's settings, its decay rate as a viscosity"
@@ -47,8 +48,7 @@ QUICK = (("dam_break_2d", "dam_break_2d.toml", {}),
          ("taylor_green_2d", "taylor_green_2d.toml", {}))
 DEFAULT = QUICK + (
     ("dam_break_2d_dx0.025", "dam_break_2d.toml", {"discretisation.dx": "0.025"}),
-    ("dam_break_2d_delta_sph", "dam_break_2d.toml",
-     {"discretisation.density": '"continuity"', "effects.density_diffusion": '{model="fourtakas", delta=0.1}'}),
+    ("dam_break_2d_plain", "dam_break_2d.toml", PLAIN),  # summation density at the alpha = 0.1 it needs
     ("taylor_green_2d_laplacian", "taylor_green_2d.toml", {"effects.viscosity.model": '"laplacian"'}),
 )
 

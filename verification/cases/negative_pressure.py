@@ -6,7 +6,8 @@ surface particles together (the tensile instability; Swegle et al. 1995, Monagha
 clump into pairs and strings. Clamping p to >= 0 (``effects.pressure.clamp_negative``) removes the
 tension at the surface.
 
-The dam break (scenes/dam_break_2d.toml) is run twice, clamped and unclamped. The measure of
+The dam break (scenes/dam_break_2d.toml) with the plain method (summation density, whose deficit
+the clamp is about, at alpha = 0.1; the shipped scene runs delta-SPH) is run twice, clamped and unclamped. The measure of
 particle disorder is the smallest distance between two fluid particles over all outputs, in dx (a
 lattice has 1; clumping drives it towards 0). Checks: the clamped run stays above 0.25 dx; the
 unclamped run falls below 0.1 dx (the instability is real and the measure sees it).
@@ -19,10 +20,12 @@ from scipy.spatial import cKDTree
 
 from sph.driver.plotting import pyplot
 from sph.verification.case import SCENES, Check, Context, Outcome, markdown_table, save_figure, timed_simulation
+from sph.verification.cases.dam_break import PLAIN
 
 NAME = "negative_pressure"
 TITLE = "Negative pressure at the free surface: clumping unclamped, a regular surface clamped"
-WHAT = ("The dam break (scenes/dam_break_2d.toml, fast engine) run with and without clamp_negative. "
+WHAT = ("The dam break (scenes/dam_break_2d.toml, fast engine, plain: summation density, alpha = 0.1) run with "
+        "and without clamp_negative. "
         "Summation density is deficient at the free surface, so unclamped surface particles get p < 0 and "
         "clump. The disorder measure is the smallest fluid pair distance over all outputs, in dx: the "
         "clamped run must stay above 0.25 dx, the unclamped run must fall below 0.1 dx.")
@@ -43,7 +46,7 @@ def run(ctx: Context) -> Outcome:
     for clamp in (True, False):
         tag = "clamped" if clamp else "unclamped"
         scene, result, seconds = timed_simulation(
-            SCENE, {"discretisation.dx": repr(dx), "scene.t_end": repr(t_end), "output.every": "0.02",
+            SCENE, {**PLAIN, "discretisation.dx": repr(dx), "scene.t_end": repr(t_end), "output.every": "0.02",
                     "effects.pressure.clamp_negative": "true" if clamp else "false"}, ctx.engine)
         history = np.array([min_pair_distance(s.x[~s.is_wall]) / dx for s in result.snapshots])
         p_min = min(float(s.p[~s.is_wall].min()) for s in result.snapshots)
