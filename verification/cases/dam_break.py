@@ -2,7 +2,7 @@
 
 A water column of width a = 1 m and height 2a is released in a 4a x 3a tank (scenes/dam_break_2d.toml:
 Adami walls, c0 = 20 sqrt(2 g 2a), delta-SPH: continuity density with Fourtakas et al. (2019)
-diffusion, delta = 0.1, and artificial viscosity alpha = 0.05, half what the plain method needs;
+diffusion, delta = 0.2, and artificial viscosity alpha = 0.05, half what the plain method needs;
 negative pressure clamped).
 The run goes to t = 6 sqrt(a/g): the surge reaches the far wall near T = t sqrt(2 g/a) = 3.3, runs
 up it and falls back as an overturning wave. Checks:

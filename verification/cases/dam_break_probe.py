@@ -1,6 +1,6 @@
 """Dam break, the pressure on the far wall: a probe's acoustic noise, the impact peak, and the energy
 that the run must not create: plain (summation density, alpha = 0.1), with delta-SPH (continuity density
-and Fourtakas diffusion) at the same alpha, and as shipped (delta-SPH at alpha = 0.05).
+and Fourtakas diffusion, delta = 0.1) at the same alpha, and as shipped (delta = 0.2, alpha = 0.05).
 
 A probe on the far wall (x = 4a) at a tenth of the column height (y = 0.2 m; moved h into the fluid,
 as every probe on a wall face is) samples the Shepard-interpolated pressure every 1 ms. The impact
@@ -29,7 +29,7 @@ NAME = "dam_break_probe"
 TITLE = "Dam break: far-wall pressure probe (acoustic noise, impact peak) and the energy, plain, delta-SPH, shipped"
 WHAT = ("scenes/dam_break_2d.toml (a = 1 m, c0 = 20 sqrt(2 g 2a)) with a probe on the far wall at y = 0.2 m "
         "sampled every 1 ms: plain (summation density, alpha = 0.1), delta-SPH at the same alpha (continuity "
-        "density, Fourtakas diffusion delta = 0.1) and as shipped (delta-SPH, alpha = 0.05). Acoustic noise: rms of the probe pressure minus its centred 21-sample "
+        "density, Fourtakas diffusion delta = 0.1) and as shipped (delta-SPH with delta = 0.2, alpha = 0.05). Acoustic noise: rms of the probe pressure minus its centred 21-sample "
         "moving average, from 0.05 s after the water reaches the probe to the end, over rho0 g (2a). Bounds: "
         "the total energy never more than 1 % of the released potential energy above its start (every profile); "
         "at a/dx = 40 (full profile) delta-SPH's noise at alpha = 0.1 below 2 % of rho0 g (2a) and at most half the "
@@ -45,7 +45,8 @@ AFTER_IMPACT = 0.05    # s after the water reaches the probe
 BOUND_NOISE = 0.02     # of rho0 g (2a), at a/dx = 40
 GAIN = 2.0             # delta-SPH noise at most half the plain one (the same alpha)
 # (tag, overrides): the remedy's own effect at the plain method's alpha, and the scene as shipped
-RUNS = (("plain", PLAIN), ("delta_sph", {"effects.viscosity.alpha": "0.1"}), ("shipped", {}))
+RUNS = (("plain", PLAIN), ("delta_sph", {"effects.viscosity.alpha": "0.1", "effects.density_diffusion.delta": "0.1"}),
+        ("shipped", {}))
 BOUND_ENERGY = 0.01    # of the released potential energy
 
 
