@@ -58,9 +58,13 @@ def test_the_printed_terms_sum_to_the_engine_acceleration(path):
             np.testing.assert_allclose(pairs, e.term_engine[name], rtol=0, atol=1e-12 * scale)
     if any(nb.wall for nb in e.neighbours):
         assert all("walls" in parts for name, parts in e.terms.items() if name != "gravity")
-    # step 1 by hand from the printed neighbours
-    rho = e.m * e.W0 + sum(nb.m * nb.W for nb in e.neighbours)
-    assert rho == pytest.approx(e.rho_engine, rel=1e-14)
+    # step 1 by hand from the printed neighbours; with continuity density the state's rho and its rate
+    if e.rho_state is None:
+        rho = e.m * e.W0 + sum(nb.m * nb.W for nb in e.neighbours)
+        assert rho == pytest.approx(e.rho_engine, rel=1e-14)
+    else:
+        assert e.rho_state == e.rho_engine
+        assert sum(e.drho.values()) == pytest.approx(e.drho_engine, rel=1e-12, abs=1e-12 * abs(e.drho_engine))
     assert e.x_new == pytest.approx(e.x_engine, rel=1e-14, abs=1e-14)
 
 
