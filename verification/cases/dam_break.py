@@ -39,11 +39,12 @@ from sph.verification.case import SCENES, Check, Context, Outcome, markdown_tabl
 NAME = "dam_break"
 TITLE = "Dam break 2-D: stable through impact and overturning, surge front against Martin & Moyce (1952)"
 WHAT = ("Water column a x 2a (a = 1 m) released in a 4a x 3a tank (scenes/dam_break_2d.toml, fast engine: "
-        "delta-SPH with Fourtakas diffusion, alpha = 0.05) to t = 6 sqrt(a/g). Checks that the run completes, that the compression max(rho/rho0 - 1) stays "
-        "below 3 % at every output, that no fluid particle leaves the tank, and that the surge-front "
-        "position x/a follows Martin & Moyce's measurements (mean relative error over 1 <= T <= 3 below 10 %, "
-        "T = t sqrt(2 g / a)), and that the energy budget closes: from t = 0.1 s on, E(t) - E(0) less the "
-        "booked work (viscosity, walls, diffusion) within 1 % of the potential energy released over the run.")
+        "delta-SPH with Fourtakas diffusion, alpha = 0.05) to t = 6 sqrt(a/g). Checks that the run completes, "
+        "that the compression max(rho/rho0 - 1) stays below 3 % at every output, that no fluid particle "
+        "leaves the tank, and that the surge-front position x/a follows Martin & Moyce's measurements (mean "
+        "relative error over 1 <= T <= 3 below 10 %, T = t sqrt(2 g / a)), and that the energy budget closes: "
+        "from t = 0.1 s on, E(t) - E(0) less the booked work (viscosity, walls, diffusion) within 1 % of the "
+        "potential energy released over the run.")
 
 SCENE = SCENES / "dam_break_2d.toml"
 DATA = Path(__file__).resolve().parents[1] / "data" / "martin_moyce_1952.toml"

@@ -12,9 +12,11 @@ time beside it, and the largest rise of the total energy above its start, relati
 energy released over the run (the clamped internal energy makes a free surface cost nothing).
 
 Measured (fast engine): at the shipped a/dx = 16 the noise is 14.3 % plain, 18.2 % with delta-SPH at
-alpha = 0.1 and 8.1 % as shipped (its impact peak, 533 kPa in one 1 ms sample, is the sharper for the
-smaller alpha); at a/dx = 40, 7.3 %, 1.8 % and 4.5 % (with particle shifting added to the shipped set,
-20.7 %): the 2 % that delta-SPH reaches at alpha = 0.1 is not reached at the shipped alpha.
+alpha = 0.1 and 23.3 % as shipped (alpha 0.05, delta 0.2; with delta 0.1 it was 8.1 %, and its impact
+peak, 533 kPa in one 1 ms sample, the sharper for the smaller alpha); at a/dx = 40, 7.3 % plain, 1.8 %
+delta-SPH at alpha = 0.1, 4.5 % at alpha 0.05 with delta 0.1 (20.7 % with particle shifting added;
+the shipped delta 0.2 not measured there): the 2 % that delta-SPH reaches at alpha = 0.1 is not
+reached at alpha 0.05.
 """
 
 from __future__ import annotations
@@ -29,11 +31,12 @@ NAME = "dam_break_probe"
 TITLE = "Dam break: far-wall pressure probe (acoustic noise, impact peak) and the energy, plain, delta-SPH, shipped"
 WHAT = ("scenes/dam_break_2d.toml (a = 1 m, c0 = 20 sqrt(2 g 2a)) with a probe on the far wall at y = 0.2 m "
         "sampled every 1 ms: plain (summation density, alpha = 0.1), delta-SPH at the same alpha (continuity "
-        "density, Fourtakas diffusion delta = 0.1) and as shipped (delta-SPH with delta = 0.2, alpha = 0.05). Acoustic noise: rms of the probe pressure minus its centred 21-sample "
-        "moving average, from 0.05 s after the water reaches the probe to the end, over rho0 g (2a). Bounds: "
+        "density, Fourtakas diffusion delta = 0.1) and as shipped (delta-SPH with delta = 0.2, alpha = 0.05). "
+        "Acoustic noise: rms of the probe pressure minus its centred 21-sample moving average, from 0.05 s "
+        "after the water reaches the probe to the end, over rho0 g (2a). Bounds: "
         "the total energy never more than 1 % of the released potential energy above its start (every profile); "
         "at a/dx = 40 (full profile) delta-SPH's noise at alpha = 0.1 below 2 % of rho0 g (2a) and at most half the "
-        "plain one (at the shipped a/dx = 16 delta-SPH at alpha = 0.1 is noisier than plain: 18.2 % against 14.2 %); "
+        "plain one (at the shipped a/dx = 16 delta-SPH at alpha = 0.1 is noisier than plain: 18.2 % against 14.3 %); "
         "the shipped run's noise is reported beside them. "
         "a/dx = 8 (quick), 16 (default, the shipped dx), 40 (full).")
 
@@ -118,5 +121,6 @@ def run(ctx: Context) -> Outcome:
                             "water at the probe [s]", "energy rise [J/m]", "released [J/m]", "steps", "wall [s]"], rows)
     notes = (f"a/dx = {a_over_dx:g}. Delta-SPH costs {metrics['time_ratio']:.2f} x the plain run's wall time at "
              f"alpha = 0.1, {metrics['shipped_time_ratio']:.2f} x as shipped. The shipped run's noise: "
-             f"{100 * runs['shipped']['noise']:.2f} % of rho0 g (2a). The peak is the probe's largest sample (1 ms apart), not smoothed.")
+             f"{100 * runs['shipped']['noise']:.2f} % of rho0 g (2a). The peak is the probe's largest sample "
+             f"(1 ms apart), not smoothed.")
     return Outcome(checks=checks, table=table, figures=[plot(ctx, runs)], metrics=metrics, notes=notes)

@@ -7,10 +7,11 @@ clump into pairs and strings. Clamping p to >= 0 (``effects.pressure.clamp_negat
 tension at the surface.
 
 The dam break (scenes/dam_break_2d.toml) with the plain method (summation density, whose deficit
-the clamp is about, at alpha = 0.1; the shipped scene runs delta-SPH) is run twice, clamped and unclamped. The measure of
-particle disorder is the smallest distance between two fluid particles over all outputs, in dx (a
-lattice has 1; clumping drives it towards 0). Checks: the clamped run stays above 0.25 dx; the
-unclamped run falls below 0.1 dx (the instability is real and the measure sees it).
+the clamp is about, at alpha = 0.1; the shipped scene runs delta-SPH) is run twice, clamped and
+unclamped. The measure of particle disorder is the smallest distance between two fluid particles
+over all outputs, in dx (a lattice has 1; clumping drives it towards 0). Checks: the clamped run
+stays above 0.25 dx; the unclamped run falls below 0.1 dx (the instability is real and the measure
+sees it).
 """
 
 from __future__ import annotations
