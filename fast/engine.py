@@ -23,9 +23,9 @@ from sph.fast.cells import cell_of, counting_sort, make_grid
 from sph.fast.flags import ANTUONO, flags_for, params_for
 from sph.fast.forces import gravity_ramp, velocity_damping_rate
 from sph.fast.integrate import INTEGRATORS, drift
-from sph.fast.kernels import shape as kernel_shape
 from sph.fast.neighbours import build_list, max_displacement2, pair_distances2
 from sph.fast.passes import compile_passes
+from sph.fast.shifting import SUMS
 
 SKIN = 0.15  # neighbour-list skin as a fraction of the kernel support
 
@@ -74,6 +74,7 @@ class FastEngine:
         self.skin = SKIN * self.support
         self._no_correction = np.zeros((1, 9))  # the forces' L argument without kernel correction
         self._none = np.zeros((1, 3))  # an output array a scene without the effect never writes
+        self._shift_sums: np.ndarray | None = None  # the shift's sums of the latest acceleration (shift_fused)
         self.book = WorkBook(scene_work_terms(scene.effects, scene.walls is not None))  # the energy budget (sph/core/budget.py)
         self._cache: dict | None = None
         self.rebuilds = 0
@@ -112,7 +113,7 @@ class FastEngine:
         moved more than skin/2 since it was built), else a new one (which re-sorts the state)."""
         cache = self._cache
         if (cache is not None and cache["n"] == state.n and np.array_equal(cache["id"], state.id)
-                and max_displacement2(state.x, cache["x"]) < (0.5 * self.skin) ** 2):
+                and max_displacement2(state.x, cache["x"], self.box) < (0.5 * self.skin) ** 2):
             return cache["offsets"], cache["neighbours"]
         offsets, neighbours = self._build(state)
         self._cache = {"n": state.n, "id": state.id.copy(), "x": state.x.copy(),
@@ -169,8 +170,10 @@ class FastEngine:
             passes.correction(state.x, V, state.is_wall, offsets, neighbours, self.box, params, L)
         if flags.damping:
             params = params._replace(zeta=velocity_damping_rate(state.t, self.damping.rate, self.damping.duration))
+        shift_sums = np.empty((n, SUMS)) if flags.shift_fused else self._none
         passes.forces(state.x, v, state.m, rho, p, V, p_over_rho2, state.is_wall, offsets, neighbours,
-                      self.box, g, params, L, a, a_visc, a_wall)
+                      self.box, g, params, L, a, a_visc, a_wall, shift_sums)
+        self._shift_sums = shift_sums if flags.shift_fused else None
         shares = {}  # the energy budget's: the viscosity's and the walls' shares of a
         if flags.viscosity:
             shares["viscosity"] = a_visc
@@ -255,24 +258,24 @@ class FastEngine:
         if not self.flags.shifting:
             return np.zeros_like(state.x)
         work = state.copy()
-        dr = self._shift(work, dt, *self._build(work))
+        dr = self._shift(work, dt, self._sums(work, *self._build(work)))
         out = np.empty_like(dr)
         out[self._back(state, work)] = dr
         return out
 
-    def _shift(self, state: State, dt: float, offsets, neighbours) -> np.ndarray:
-        """dr of the (cell-sorted) state over the neighbour list (fast/shifting.py)."""
+    def _sums(self, state: State, offsets, neighbours) -> np.ndarray:
+        """The shift's sums of the (cell-sorted) state over the neighbour list, by their own pass."""
+        sums = np.empty((state.n, SUMS))
+        self.passes.shift_sums(state.x, state.m, state.is_wall, offsets, neighbours, self.box, self.params, sums)
+        return sums
+
+    def _shift(self, state: State, dt: float, sums: np.ndarray) -> np.ndarray:
+        """dr of the state from the shift's sums at its positions (fast/shifting.py)."""
         disc = self.scene.discretisation
         scale = self.scene.effects.particle_shifting.coefficient * disc.h * state.max_fluid_speed * dt
-        W_dx = self.kernel_value(disc.dx)
         dr = np.empty_like(state.x)
-        self.passes.shifting(state.x, state.m, state.is_wall, offsets, neighbours, self.box, self.params, scale,
-                             W_dx, dr)
+        self.passes.displacement(sums, state.is_wall, scale, dr)
         return dr
-
-    def kernel_value(self, r: float) -> float:
-        """W(r) of the scene's kernel [1/m^d]."""
-        return float(kernel_shape(r / self.params.h, self.flags.kernel, self.scene.dim)[0] * self.params.norm)
 
     @staticmethod
     def _back(state: State, work: State) -> np.ndarray:
@@ -285,8 +288,9 @@ class FastEngine:
         """Steps 4-5 with the scene's integrator, then the scene's particle shifting (not the lecture's)."""
         self.integrator(state, dt, self.acceleration, self.density_rate if self.flags.continuity else None,
                         self.lower, self.box, self.book)
-        if self.flags.shifting:
-            dr = self._shift(state, dt, *self._neighbours(state))
+        if self.flags.shifting:  # leapfrog's a^(n+1) was taken here, with the sums (shift_fused)
+            sums = self._shift_sums if self.flags.shift_fused else self._sums(state, *self._neighbours(state))
+            dr = self._shift(state, dt, sums)
             self.book.shifted(-fluid_dot(state.m, state.fluid, dr, np.broadcast_to(self.g[:state.dim], dr.shape)))
             drift(state.x, dr, state.is_wall, 1.0, self.lower, self.box)  # x_i += dr_i, wrapped
         state.t += dt

@@ -12,7 +12,7 @@ from typing import NamedTuple
 
 from sph.core import registry
 from sph.core.scene import Scene
-from sph.fast.kernels import CODES
+from sph.fast.kernels import CODES, shape
 
 # fastmath in the density and force loops: fused multiply-add, reciprocals, and the promise of
 # finite inputs (the run driver checks finiteness outside these loops). No "reassoc": the sums keep
@@ -44,6 +44,7 @@ class Flags(NamedTuple):
     damping: bool      # the damped start's velocity damping
     correction: bool   # kernel gradient correction of the pressure term
     shifting: bool     # particle shifting after each step
+    shift_fused: bool  # the shift's sums taken by the forces pass (leapfrog: a^(n+1) is at the shifted positions)
     walls: bool        # wall particles under a pressure: the forces pass gives their share (energy budget)
 
 
@@ -60,6 +61,7 @@ class Params(NamedTuple):
     gamma: float
     background: float
     delta: float       # density diffusion coefficient
+    w_dx: float = 0.0  # W(dx), the particle shift's reference kernel value [1/m^d]
     zeta: float = 0.0  # the velocity damping rate at this evaluation (set per evaluation) [1/s]
 
 
@@ -79,17 +81,20 @@ def flags_for(scene: Scene) -> Flags:
                  damping=effects.velocity_damping is not None,
                  correction=effects.kernel_correction is not None and pressure is not None,
                  shifting=effects.particle_shifting is not None,
+                 shift_fused=effects.particle_shifting is not None and scene.time.integrator == "leapfrog",
                  walls=scene.walls is not None and pressure is not None)
 
 
 def params_for(scene: Scene) -> Params:
     """The run-time numbers of a scene; the kernel's normalisation and support are the registry's."""
     disc, pressure, viscosity = scene.discretisation, scene.effects.pressure, scene.effects.viscosity
-    return Params(h=float(disc.h), norm=float(registry.KERNELS[disc.kernel].norm(scene.dim, disc.h)),
+    norm = float(registry.KERNELS[disc.kernel].norm(scene.dim, disc.h))
+    return Params(h=float(disc.h), norm=norm,
                   support2=float(disc.support**2),
                   mu=float(viscosity.mu or 0.0) if viscosity else 0.0,
                   alpha=float(viscosity.alpha or 0.0) if viscosity else 0.0,
                   c0=float(scene.c0), rho0=float(scene.fluid.rho0), k=float(scene.k),
                   gamma=float(pressure.gamma) if pressure else 7.0,
                   background=float(pressure.background) if pressure else 0.0,
-                  delta=float(scene.effects.density_diffusion.delta) if scene.effects.density_diffusion else 0.0)
+                  delta=float(scene.effects.density_diffusion.delta) if scene.effects.density_diffusion else 0.0,
+                  w_dx=float(shape(disc.dx / disc.h, CODES[disc.kernel], scene.dim)[0]) * norm)

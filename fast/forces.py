@@ -21,6 +21,7 @@ from numba import prange
 from sph.fast.flags import ARTIFICIAL, FASTMATH, LAPLACIAN, MORRIS, Flags
 from sph.fast.geometry import components, separation
 from sph.fast.kernels import shape
+from sph.fast.shifting import shift_pair
 
 
 def gravity_ramp(t: float, duration: float | None) -> float:
@@ -111,19 +112,23 @@ def compile_forces(flags: Flags) -> Callable:
     KERNEL, DIM = flags.kernel, flags.dim
     PX, PY, PZ = flags.periodic
     LECTURE, PRESSURE, GRAVITY, VISCOSITY = flags.lecture, flags.pressure, flags.gravity, flags.viscosity
-    DAMPING, CORRECTION, WALLS = flags.damping, flags.correction, flags.walls
+    DAMPING, CORRECTION, WALLS, SHIFT = flags.damping, flags.correction, flags.walls, flags.shift_fused
 
     @numba.njit(cache=True, parallel=True, fastmath=FASTMATH)
-    def forces(x, v, m, rho, p, V, p_over_rho2, is_wall, offsets, neighbours, box, g, params, L, a, a_visc, a_wall):
+    def forces(x, v, m, rho, p, V, p_over_rho2, is_wall, offsets, neighbours, box, g, params, L, a, a_visc, a_wall,
+               shift_sums):
         """a_i = gravity + pressure term + viscosity term for every fluid particle i, 0 for walls
         (``v`` holds the velocities the wall model gives the wall particles; ``L`` the kernel
         correction matrices, used with CORRECTION only: the pressure term along L_i x_ij); with a
         viscosity, ``a_visc`` gets its share of a_i, and with wall particles ``a_wall`` the walls' own share
-        of the pressure term (the energy budget's, sph/core/budget.py)."""
+        of the pressure term (the energy budget's, sph/core/budget.py); with SHIFT, ``shift_sums`` the particle
+        shift's sums at these positions (fast/shifting.py), which saves the shift its own pass."""
         h, norm, support2 = params.h, params.norm, params.support2
         mu, alpha, c0 = params.mu, params.alpha, params.c0
         grad_norm = norm / (h * h)  # W'/r = C_d / h^(d+2) * (w'/q)
         eta2 = 0.01 * h * h
+        inv_rho0 = 1.0 / params.rho0
+        w_self = shape(0.0, KERNEL, DIM)[0] * norm
         for i in prange(len(m)):
             a0 = 0.0
             a1 = 0.0
@@ -134,7 +139,14 @@ def compile_forces(flags: Flags) -> Callable:
             w0 = 0.0  # the walls' own share of the pressure term
             w1 = 0.0
             w2 = 0.0
+            q0 = 0.0  # the shift's weighted gradient and completeness
+            q1 = 0.0
+            q2 = 0.0
+            fill = m[i] * inv_rho0 * w_self
             if is_wall[i]:
+                if SHIFT:
+                    for comp in range(4):
+                        shift_sums[i, comp] = 0.0
                 for comp in range(DIM):
                     a[i, comp] = 0.0
                     if VISCOSITY != 0:
@@ -205,6 +217,12 @@ def compile_forces(flags: Flags) -> Callable:
                 a0 += coef * d0
                 a1 += coef * d1
                 a2 += coef * d2
+                if SHIFT:
+                    c_s, f_s = shift_pair(w * norm, dW_r, params.w_dx, m[j] * inv_rho0)
+                    q0 += c_s * d0
+                    q1 += c_s * d1
+                    q2 += c_s * d2
+                    fill += f_s
             if GRAVITY:
                 g0, g1, g2 = gravity(g)
                 a0 += g0
@@ -232,5 +250,10 @@ def compile_forces(flags: Flags) -> Callable:
                     a_wall[i, 1] = w1
                 if DIM > 2:
                     a_wall[i, 2] = w2
+            if SHIFT:
+                shift_sums[i, 0] = q0
+                shift_sums[i, 1] = q1
+                shift_sums[i, 2] = q2
+                shift_sums[i, 3] = fill
 
     return forces

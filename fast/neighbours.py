@@ -15,7 +15,7 @@ import numpy as np
 from numba import prange
 
 from sph.fast.cells import n_pieces, neighbour_range
-from sph.fast.geometry import separation
+from sph.fast.geometry import minimum_image, separation
 
 
 @lru_cache(maxsize=None)
@@ -66,14 +66,16 @@ def build_list(x, cell, start, grid, reach: float, dim: int, periodic: tuple[boo
 
 
 @numba.njit(cache=True, parallel=True)
-def max_displacement2(x, x_built):
-    """max_i |x_i - x_i(built)|^2: the list is stale once this exceeds (skin/2)^2."""
+def max_displacement2(x, x_built, box):
+    """max_i |x_i - x_i(built)|^2, the minimum image on periodic axes (box > 0: a particle wrapped
+    into the box has moved by its step, not by the period): the list is stale once this exceeds
+    (skin/2)^2."""
     n, dim = x.shape
     d2 = np.empty(n)
     for i in prange(n):
         s = 0.0
         for k in range(dim):
-            d = x[i, k] - x_built[i, k]
+            d = minimum_image(x[i, k] - x_built[i, k], box[k], box[k] > 0.0)
             s += d * d
         d2[i] = s
     return d2.max() if n else 0.0

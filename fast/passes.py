@@ -1,7 +1,8 @@
 """The fast engine's passes for one set of flags, composed once per ``Flags`` value: density
 (lecture step 1), EOS (step 2), Adami walls, per-particle volumes, the continuity equation (with
-continuity density), the kernel correction matrices, forces (step 3), the particle shift
-after a step and the step-6 interpolation, as gather loops parallel over particles (no atomics).
+continuity density), the kernel correction matrices, forces (step 3), the particle shift's sums
+after a step (unless the forces pass takes them) and the step-6 interpolation, as gather loops
+parallel over particles (no atomics).
 
 Every flag is a closure constant of the loops, so Numba/LLVM remove the branches of effects the
 scene does not name: a scene without viscosity runs a loop with no viscosity code in it. The
@@ -20,7 +21,7 @@ from sph.fast.eos import compile_pressure
 from sph.fast.flags import Flags
 from sph.fast.forces import compile_forces, per_particle
 from sph.fast.interpolate import compile_interpolate
-from sph.fast.shifting import compile_shifting
+from sph.fast.shifting import compile_shift_sums, displacement
 from sph.fast.walls import compile_walls
 
 
@@ -33,9 +34,11 @@ class Passes(NamedTuple):
     continuity: Callable    # (x, v, m, rho, V, is_wall, offsets, neighbours, box, g, params, G, drho, D)
     density_gradient: Callable  # Antuono: (x, rho, V, L, is_wall, offsets, neighbours, box, params, G)
     correction: Callable    # (x, V, is_wall, offsets, neighbours, box, params, L)
-    forces: Callable        # (x, v, m, rho, p, V, p_over_rho2, is_wall, offsets, neighbours, box, g, params, L, a, a_visc, a_wall)
+    forces: Callable        # (x, v, m, rho, p, V, p_over_rho2, is_wall, offsets, neighbours, box, g, params, L, a, a_visc,
+                            #  a_wall, shift_sums)
     interpolate: Callable   # (points, x, V, values, cell_lower, edge, count, start, periodic, box, params, out, shepard)
-    shifting: Callable      # (x, m, is_wall, offsets, neighbours, box, params, scale, W_dx, dr)
+    shift_sums: Callable    # (x, m, is_wall, offsets, neighbours, box, params, sums)
+    displacement: Callable  # the shift from its sums: (sums, is_wall, scale, dr)
 
 
 @lru_cache(maxsize=None)
@@ -45,4 +48,5 @@ def compile_passes(flags: Flags) -> Passes:
                   per_particle=per_particle, continuity=compile_continuity(flags),
                   density_gradient=compile_density_gradient(flags),
                   correction=compile_correction(flags), forces=compile_forces(flags),
-                  interpolate=compile_interpolate(flags), shifting=compile_shifting(flags))
+                  interpolate=compile_interpolate(flags), shift_sums=compile_shift_sums(flags),
+                  displacement=displacement)

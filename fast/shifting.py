@@ -1,6 +1,10 @@
 """Particle shifting for the fast engine (Sun et al. 2017, delta+-SPH; reference/shifting.py has the
-formula and docs/physics.md, remedies, the why): one gather loop over the neighbour list giving
-every particle's displacement after a step. Compiled only for scenes with [effects.particle_shifting]."""
+formula and docs/physics.md, remedies, the why). The shift of a step is built from two sums per
+particle, the weighted concentration gradient and the kernel completeness, taken over the neighbour
+list at the step's end positions: by their own pass (``compile_shift_sums``), or, when the forces
+pass runs at those positions anyway (leapfrog's a^(n+1)), by the forces pass itself through
+``shift_pair`` (``Flags.shift_fused``; docs/architecture.md, the fast engine). ``displacement`` turns
+the sums into dr. Compiled only for scenes with [effects.particle_shifting]."""
 
 from __future__ import annotations
 
@@ -15,6 +19,8 @@ from sph.fast.flags import FASTMATH, Flags
 from sph.fast.geometry import separation
 from sph.fast.kernels import shape
 
+SUMS = 4  # columns of the sums: the weighted gradient (3 components), the completeness
+
 
 @numba.njit(cache=True, inline="always")
 def fade(fill):
@@ -24,51 +30,57 @@ def fade(fill):
 
 
 @numba.njit(cache=True, inline="always")
-def shifting_weight(W_ij, W_dx, V_j):
-    """[1 + R (W_ij / W(dx))^n] V_j: one pair's weight on gradW_ij (Sun et al. 2017)."""
-    return (1.0 + SHIFT_R * (W_ij / W_dx) ** SHIFT_N) * V_j
+def shift_pair(W_ij, dW_r, W_dx, V_j):
+    """One pair's shares of the sums: c_ij, with [1 + R (W_ij / W(dx))^n] V_j gradW_ij = c_ij x_ij
+    (Sun et al. 2017), and V_j W_ij of the completeness; V_j = m_j / rho0, dW_r = W'(r)/r."""
+    return (1.0 + SHIFT_R * (W_ij / W_dx) ** SHIFT_N) * V_j * dW_r, V_j * W_ij
 
 
-def compile_shifting(flags: Flags) -> Callable:
-    """The shifting pass for one set of flags."""
+@numba.njit(cache=True, parallel=True)
+def displacement(sums, is_wall, scale, dr):
+    """dr_i = -scale phi(fill_i) sum_j [1 + R (W_ij/W(dx))^n] V_j gradW_ij for fluid particles (scale =
+    C h U dt), 0 for walls; ``sums`` holds the gradient's components and the completeness fill_i."""
+    n, dim = dr.shape
+    for i in prange(n):
+        s = 0.0 if is_wall[i] else -scale * fade(sums[i, 3])
+        for a in range(dim):
+            dr[i, a] = s * sums[i, a]
+
+
+def compile_shift_sums(flags: Flags) -> Callable:
+    """The pass that takes the shift's sums on its own, for one set of flags."""
     KERNEL, DIM = flags.kernel, flags.dim
     PX, PY, PZ = flags.periodic
 
     @numba.njit(cache=True, parallel=True, fastmath=FASTMATH)
-    def shifting(x, m, is_wall, offsets, neighbours, box, params, scale, W_dx, dr):
-        """dr_i = -scale phi_i sum_j [1 + R (W_ij/W(dx))^n] V_j gradW_ij, scale = C h U dt and
-        V_j = m_j / rho0, for every fluid particle; 0 for walls."""
-        h, norm, support2 = params.h, params.norm, params.support2
+    def shift_sums(x, m, is_wall, offsets, neighbours, box, params, sums):
+        """sums_i = (sum_j c_ij x_ij, m_i/rho0 W(0) + sum_j V_j W_ij) for every fluid particle, 0 for
+        walls (``shift_pair``)."""
+        h, norm, support2, w_dx = params.h, params.norm, params.support2, params.w_dx
         grad_norm = norm / (h * h)
         inv_rho0 = 1.0 / params.rho0
         w_self = shape(0.0, KERNEL, DIM)[0] * norm
         for i in prange(len(m)):
-            if is_wall[i]:
-                for a in range(DIM):
-                    dr[i, a] = 0.0
-                continue
             g0 = 0.0
             g1 = 0.0
             g2 = 0.0
-            fill = m[i] * inv_rho0 * w_self
-            for t in range(offsets[i], offsets[i + 1]):
-                j = neighbours[t]
-                d0, d1, d2, r2 = separation(x, i, j, box, DIM, PX, PY, PZ)
-                if r2 >= support2:
-                    continue
-                w, dw, _ = shape(math.sqrt(r2) / h, KERNEL, DIM)
-                W_ij = w * norm
-                V_j = m[j] * inv_rho0
-                c = shifting_weight(W_ij, W_dx, V_j) * dw * grad_norm  # times x_ij: the weighted gradW_ij
-                g0 += c * d0
-                g1 += c * d1
-                g2 += c * d2
-                fill += V_j * W_ij
-            s = -scale * fade(fill)
-            dr[i, 0] = s * g0
-            if DIM > 1:
-                dr[i, 1] = s * g1
-            if DIM > 2:
-                dr[i, 2] = s * g2
+            fill = 0.0
+            if not is_wall[i]:
+                fill = m[i] * inv_rho0 * w_self
+                for t in range(offsets[i], offsets[i + 1]):
+                    j = neighbours[t]
+                    d0, d1, d2, r2 = separation(x, i, j, box, DIM, PX, PY, PZ)
+                    if r2 >= support2:
+                        continue
+                    w, dw_q, _ = shape(math.sqrt(r2) / h, KERNEL, DIM)
+                    c, f = shift_pair(w * norm, dw_q * grad_norm, w_dx, m[j] * inv_rho0)
+                    g0 += c * d0
+                    g1 += c * d1
+                    g2 += c * d2
+                    fill += f
+            sums[i, 0] = g0
+            sums[i, 1] = g1
+            sums[i, 2] = g2
+            sums[i, 3] = fill
 
-    return shifting
+    return shift_sums

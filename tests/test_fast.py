@@ -157,6 +157,21 @@ def test_the_shift_agrees_on_disordered_particles(config):
     assert result.passed and result.shift <= RTOL_EVALUATION, result.as_dict()
 
 
+@pytest.mark.parametrize("config", [c for c in CONFIGS if c.get("shifting")], ids=["3d_periodic", "1d_walls"])
+def test_the_forces_pass_takes_the_same_shift_sums_as_their_own_pass(config):
+    """With leapfrog the shift's sums come from the forces pass of a^(n+1) (Flags.shift_fused); they
+    are the sums the shift's own pass takes at the same positions, to round-off."""
+    scene = sph.parse_scene(_table(**config))
+    engine = make_engine("fast", scene)
+    assert engine.flags.shift_fused
+    state = _random_state(scene, 0.3, 0.2, 0.5, seed=11)
+    engine.acceleration(state)  # sorts the state into cell order, takes the sums
+    fused = engine._shift_sums
+    alone = engine._sums(state, *engine._neighbours(state))
+    assert np.any(fused[:, :scene.dim] != 0.0) and np.all(fused[~state.is_wall, 3] > 0.0)
+    np.testing.assert_allclose(fused, alone, rtol=1e-12, atol=1e-12 * np.abs(alone).max())
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("dim,kernel,formulation,periodic,viscosity,walls", [
     case for case in itertools.product((1, 2, 3), tuple(registry.KERNELS), tuple(registry.FORMULATIONS),
