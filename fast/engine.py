@@ -291,7 +291,8 @@ class FastEngine:
         if self.flags.shifting:  # leapfrog's a^(n+1) was taken here, with the sums (shift_fused)
             sums = self._shift_sums if self.flags.shift_fused else self._sums(state, *self._neighbours(state))
             dr = self._shift(state, dt, sums)
-            self.book.shifted(-fluid_dot(state.m, state.fluid, dr, np.broadcast_to(self.g[:state.dim], dr.shape)))
+            if self.flags.gravity:  # the shift's work: the potential energy it moves, -sum_i m_i dr_i . g
+                self.book.shifted(-fluid_dot(state.m, state.fluid, dr, np.broadcast_to(self.g[:state.dim], dr.shape)))
             drift(state.x, dr, state.is_wall, 1.0, self.lower, self.box)  # x_i += dr_i, wrapped
         state.t += dt
         state.step += 1

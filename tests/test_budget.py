@@ -87,7 +87,8 @@ def test_with_density_diffusion_the_residual_is_the_time_error(integrator):
         scene = load_scene(ROOT / "scenes" / "taylor_green_2d.toml", {
             "discretisation.dx": "0.0625", "scene.t_end": "0.1", "time.dt": repr(dt),
             "time.integrator": f'"{integrator}"', "discretisation.density": '"continuity"',
-            "effects.density_diffusion": '{model = "molteni", delta = 0.1}'})
+            "effects.density_diffusion": '{model = "molteni", delta = 0.1}', "effects.particle_shifting": None,
+            "discretisation.h_over_dx": "2.5", "effects.viscosity.model": '"morris"'})
         d = simulate(scene, engine="fast", keep_snapshots=False).diagnostics
         residual.append(abs(d["budget_residual"][-1]))
         diffusion.append(abs(d["work_diffusion"][-1]))
@@ -114,13 +115,13 @@ def test_the_dam_break_budget_closes_and_the_report_says_so(tmp_path):
 
 def test_each_scene_books_only_its_own_terms():
     """A scene without the effects books nothing (simulate only the effects a scene calls for)."""
-    inviscid = load_scene(ROOT / "scenes" / "taylor_green_2d.toml", {"effects.viscosity": None})
+    inviscid = load_scene(ROOT / "scenes" / "taylor_green_2d.toml", {
+        "effects.viscosity": None, "discretisation.density": None, "effects.density_diffusion": None,
+        "effects.particle_shifting": None})
     assert scene_work_terms(inviscid.effects, inviscid.walls is not None) == ()
     column = load_scene(ROOT / "scenes" / "hydrostatic_2d.toml", {"effects.viscosity": None})
     assert scene_work_terms(column.effects, column.walls is not None) == ("walls",)
-    remedied = load_scene(ROOT / "scenes" / "taylor_green_2d.toml", {
-        "discretisation.density": '"continuity"', "effects.density_diffusion": '{model = "molteni", delta = 0.1}',
-        "effects.particle_shifting": '{model = "sun2017"}'})
+    remedied = load_scene(ROOT / "scenes" / "taylor_green_2d.toml")  # as shipped: continuity, Molteni, shifting
     assert scene_work_terms(remedied.effects, False) == ("viscosity", "diffusion", "shifting")
     with pytest.raises(ValueError, match="no work term"):
         WorkBook(("pressure",))

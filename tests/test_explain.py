@@ -65,7 +65,8 @@ def test_the_printed_terms_sum_to_the_engine_acceleration(path):
     else:
         assert e.rho_state == e.rho_engine
         assert sum(e.drho.values()) == pytest.approx(e.drho_engine, rel=1e-12, abs=1e-12 * abs(e.drho_engine))
-    assert e.x_new == pytest.approx(e.x_engine, rel=1e-14, abs=1e-14)
+    moved = e.x_new if e.shift is None else e.x_new + e.shift  # the integrator's update, then the scene's shift
+    assert moved == pytest.approx(e.x_engine, rel=1e-14, abs=1e-14)
 
 
 def test_lecture_formulation_laplacian_viscosity_and_gaussian():
@@ -144,7 +145,10 @@ def test_explain_explains_every_registered_integrator(integrator, scene):
         positions = [value for _, value, unit in e.update if unit == "m"]
         assert velocities and positions
         np.testing.assert_array_equal(velocities[-1], e.v_engine)
-        np.testing.assert_array_equal(positions[-1], e.x_engine)
+        if e.shift is None:
+            np.testing.assert_array_equal(positions[-1], e.x_engine)
+        else:  # the scene's particle shift follows the integrator's update
+            np.testing.assert_allclose(positions[-1] + e.shift, e.x_engine, rtol=0, atol=1e-14)
         for equation, _, _ in e.update:
             assert equation in text
 

@@ -10,8 +10,8 @@ Rep. Prog. Phys. 68, 1703, sec. 4.2) gives its continuum limit as alpha h c0 / (
 in 2-D) when every pair is viscous; the form here acts only on approaching pairs (v_ij . x_ij < 0), so
 a shear flow feels a part of it: the ratio to Monaghan's figure is what the case reports.
 
-The wave runs the scene's own dx, h/dx, kernel, formulation, integrator, c0, viscosity and density
-method; Fourtakas's diffusion has no hydrostatic part without gravity and runs as Molteni's (the
+The wave runs the scene's own dx, h/dx, kernel, formulation, integrator, c0, viscosity, density
+method and particle shifting; Fourtakas's diffusion has no hydrostatic part without gravity and runs as Molteni's (the
 same delta). Gravity, walls and a damped start are left out: they are not part of the viscosity.
 """
 
@@ -27,11 +27,12 @@ from sph.driver.plotting import pyplot
 from sph.driver.result import RunResult
 from sph.verification.case import SCENES, Check, Context, Outcome, markdown_table, save_figure, single_thread
 from sph.verification.cases.dam_break import PLAIN
+from sph.verification.cases.taylor_green import PLAIN as TAYLOR_GREEN_PLAIN
 
 NAME = "effective_viscosity"
 TITLE = "Effective viscosity: a decaying shear wave at a scene's settings, its decay rate as a viscosity"
 WHAT = ("A shear wave u_x = U sin(2 pi y / L) in a periodic box of side L = 32 dx (U = c0 / 100), run with a "
-        "scene's discretisation, c0, viscosity and density remedies (no gravity, no walls), until the exact "
+        "scene's discretisation, c0, viscosity, density remedies and particle shifting (no gravity, no walls), until the exact "
         "amplitude would have fallen to exp(-1/2). The amplitude A(t) = (2/N) sum_i u_x,i sin(k y_i) is fitted by "
         "least squares, log A = log A0 - rate t, and nu_eff = rate / k^2. Physical viscosities (morris, laplacian) "
         "must return mu / rho0 within 5 %; the artificial viscosity's nu_eff is reported against Monaghan's "
@@ -49,7 +50,7 @@ QUICK = (("dam_break_2d", "dam_break_2d.toml", {}),
 DEFAULT = QUICK + (
     ("dam_break_2d_dx0.025", "dam_break_2d.toml", {"discretisation.dx": "0.025"}),
     ("dam_break_2d_plain", "dam_break_2d.toml", PLAIN),  # summation density at the alpha = 0.1 it needs
-    ("taylor_green_2d_laplacian", "taylor_green_2d.toml", {"effects.viscosity.model": '"laplacian"'}),
+    ("taylor_green_2d_plain", "taylor_green_2d.toml", TAYLOR_GREEN_PLAIN),  # summation density, morris, no shift
 )
 
 
@@ -69,6 +70,8 @@ def shear_wave(scene: Scene) -> Scene:
     diffusion = t["effects"].get("density_diffusion")
     if diffusion:
         effects["density_diffusion"] = {**diffusion, "model": "molteni"}  # no gravity: Fourtakas = Molteni
+    if "particle_shifting" in t["effects"]:
+        effects["particle_shifting"] = t["effects"]["particle_shifting"]
     velocity = [f"{MACH * c0!r} * sin(2 * pi * y / {side!r})"] + ["0"] * (d - 1)
     table = {"scene": {"name": f"{scene.scene.name}_shear_wave", "dimension": d, "t_end": t_end,
                        "description": f"shear wave at the settings of {scene.scene.name}"},

@@ -30,10 +30,10 @@ KE down 16 % by t = 0.08 with p_b = 5, 2 % with p_b = 0). A larger c0 also makes
 spurious pressure scales with k). Resolution does not help (1/32, 1/50, 1/64 alike); a wider kernel
 does (h/dx = 2.5 keeps the density error small up to t ~ 0.2), and so does a shorter run.
 
-So the case runs h/dx = 2.5, background 0, t_end = 0.2 (KE decays to 73 %), as the shipped scene now
-does, and fits over that.
-Over longer runs no setting of this engine (summation density, no particle shifting or transport
-velocity) holds 10 %; see ``notes`` and the final report for the figures tried.
+So the case runs the plain method at h/dx = 2.5, background 0, t_end = 0.2 (KE decays to 73 %), and
+fits over that. Over longer runs no setting of the plain method (summation density, no particle
+shifting) holds 10 %; the shipped scene therefore runs remedies to t = 2, which
+``taylor_green_long`` checks.
 """
 
 from __future__ import annotations
@@ -56,7 +56,8 @@ TITLE = ("Taylor-Green vortex, Re = 100: decay of the kinetic energy and max|v| 
 WHAT = ("The 2-D Taylor-Green vortex in the unit periodic box (scenes/taylor_green_2d.toml: Re = 100, U = 1, "
         "c0 = 10 U, Wendland C2, monaghan formulation, leapfrog) from a uniform lattice with the analytic "
         "velocity and a uniform initial pressure (positions set the density; the analytic pressure is not "
-        "imposed), run as shipped: h/dx = 2.5, no background pressure and t_end = 0.2 (the scene's earlier "
+        "imposed), by the plain method (summation density, no particle shifting: the shipped scene's remedies "
+        "are taylor_green_long's) at h/dx = 2.5, no background pressure and t_end = 0.2 (the scene's earlier "
         "h/dx = 1.3, background 5 and t_end = 0.5 break the vortex up: see notes). The decay rates are fitted by least "
         "squares to log(KE) and log(max|v|) against t over all outputs (every 0.01); the figures are their "
         "relative errors against -16 pi^2 / Re and -8 pi^2 / Re, for the Morris viscosity and the monaghan "
@@ -70,7 +71,12 @@ T_END = 0.2
 OUTPUT_EVERY = 0.01
 MODELS = ("morris", "laplacian")
 H_OVER_DX = 2.5
-CASE = {"discretisation.h_over_dx": repr(H_OVER_DX), "effects.pressure.background": "0.0",
+# The plain method, the lecture's (summation density, no shift) with Morris's viscosity: the shipped
+# scene runs remedies (continuity density, Molteni's diffusion, shifting, the laplacian viscosity) for
+# its run to t = 2 (taylor_green_long); this case measures the plain method over t <= 0.2.
+PLAIN = {"discretisation.density": None, "effects.density_diffusion": None, "effects.particle_shifting": None,
+         "effects.viscosity.model": '"morris"'}
+CASE = {**PLAIN, "discretisation.h_over_dx": repr(H_OVER_DX), "effects.pressure.background": "0.0",
         "scene.t_end": repr(T_END), "output.every": repr(OUTPUT_EVERY)}
 # Particles per side; 4k + 2 so that lattice rows sit on y = 1/4, 3/4 (and columns on x = 1/4, 3/4),
 # the lines through the maxima |v| = U at (0, 1/4), (1/4, 0), ...: max|v| then starts at cos(pi/N) U
@@ -91,7 +97,7 @@ BOUNDS = {  # profile: {model: (ke, vmax)}
 # (dx = 1/32), and the case's run (morris) with the earlier background pressure put back.
 EARLIER = {"discretisation.h_over_dx": "1.3", "effects.pressure.background": "5.0", "scene.t_end": "0.5"}
 RECORD = {
-    "earlier settings (h/dx 1.3, p_b 5, t_end 0.5)": ({**EARLIER, "output.every": repr(OUTPUT_EVERY)}, False),
+    "earlier settings (h/dx 1.3, p_b 5, t_end 0.5)": ({**PLAIN, **EARLIER, "output.every": repr(OUTPUT_EVERY)}, False),
     "case settings with p_b = 5": ({**CASE, "effects.pressure.background": "5.0"}, True),
 }
 
@@ -233,7 +239,8 @@ def run(ctx: Context) -> Outcome:
         metrics[model] = {k: v for k, v in r.items() if not isinstance(v, np.ndarray)} | {"seconds": seconds}
         curves[model] = r
 
-    notes = [f"Overrides on scenes/taylor_green_2d.toml: h_over_dx = 2.5, effects.pressure.background = 0, "
+    notes = [f"Overrides on scenes/taylor_green_2d.toml: the plain method (summation density, no diffusion, no "
+             f"shift), h_over_dx = 2.5, effects.pressure.background = 0, "
              f"t_end = {T_END} s, output every {OUTPUT_EVERY} s, dx = 1/{n}. Initial pressure: uniform (the "
              "lattice's summation density is rho0, so p starts at the background value, here 0), not the "
              "analytic -rho U^2 (cos 4 pi x + cos 4 pi y) / 4; the flow builds it acoustically within ~ L/c0."]

@@ -8,9 +8,10 @@ anisotropic arrangement, and the vortex array breaks up. The remedied runs keep 
 spread by particle shifting (Sun et al. 2017, C = 4) and carry the density by the continuity
 equation with Molteni's diffusion (delta = 0.1), which does not depend on the arrangement; their
 viscosity is the laplacian form, since the Morris form's eta^2 regularisation under-dissipates by
-about 1.5 % (measured here: the kinetic energy creeps 5 % above the exact decay by t = 2). All runs
-take the scene's settings at h/dx = 2, no background pressure, c0 = 10 U; figures at every output
-(every 0.1 s):
+about 1.5 % (measured here: the kinetic energy creeps 5 % above the exact decay by t = 2). The
+remedied run is the shipped scene's configuration (since it met the bounds for about 1.45 times the
+plain wall time, the remedy rule of docs/physics.md). All runs take the scene's settings at h/dx = 2,
+no background pressure, c0 = 10 U; figures at every output (every 0.1 s):
 
     KE deviation   max_t |KE(t) / KE(0) / exp(-16 pi^2 t / Re) - 1|
     velocity L2    max_t sqrt(mean_i |v_i - v_exact(x_i, t)|^2) / U
@@ -24,14 +25,15 @@ import numpy as np
 
 from sph.driver.plotting import pyplot
 from sph.verification.case import SCENES, Check, Context, Outcome, markdown_table, save_figure, timed_simulation
-from sph.verification.cases.taylor_green import RATE_KE, RATE_V, REMEDIES
+from sph.verification.cases.taylor_green import PLAIN, RATE_KE, RATE_V, REMEDIES
 
 NAME = "taylor_green_long"
 TITLE = "Taylor-Green vortex to t = 2: kinetic energy and velocity field at every output, plain and shifted"
 WHAT = ("The Taylor-Green vortex of scenes/taylor_green_2d.toml (Re = 100, U = 1, c0 = 10 U, leapfrog) at h/dx = 2 "
-        "with no background pressure, run to t = 2 s: plain (as the scene has it: summation density, morris "
-        "viscosity) and remedied (particle shifting, Sun et al. 2017, C = 4; continuity density with Molteni "
-        "diffusion, delta = 0.1; the laplacian viscosity), and in the default profile the remedies with morris. At "
+        "with no background pressure, run to t = 2 s: plain (the lecture's method: summation density, no shift, "
+        "with morris viscosity) and remedied as the scene ships (particle shifting, Sun et al. 2017, C = 4; "
+        "continuity density with Molteni diffusion, delta = 0.1; the laplacian viscosity), and in the default "
+        "profile the remedies with morris. At "
         "every output (every 0.1 s): the kinetic energy against exp(-16 pi^2 t / Re) and the velocity field's L2 "
         "error against the exact field at the particles, relative to U. Bounds: 2 % for both, remedied, at 64^2 "
         "(default profile) and 128^2 (full); at every resolution the remedies must cut the plain method's "
@@ -45,9 +47,10 @@ BASE = {"discretisation.h_over_dx": repr(H_OVER_DX), "effects.pressure.backgroun
         "scene.t_end": repr(T_END), "output.every": repr(OUTPUT_EVERY)}
 REMEDIED = REMEDIES["delta_sph_shifted"]
 LAPLACIAN = {"effects.viscosity.model": '"laplacian"'}
-# (tag, overrides): the plain method as the scene has it, the remedies with the laplacian viscosity
-# (checked against the bounds), and with the scene's morris (the floor, for the record)
-RUNS = (("plain", {}), ("remedied", {**REMEDIED, **LAPLACIAN}), ("remedied, morris", REMEDIED))
+MORRIS = {"effects.viscosity.model": '"morris"'}
+# (tag, overrides): the plain method (the lecture's, with Morris's viscosity), the remedies with the
+# laplacian viscosity (the shipped scene; checked against the bounds), and with morris (its floor, for the record)
+RUNS = (("plain", PLAIN), ("remedied", {**REMEDIED, **LAPLACIAN}), ("remedied, morris", {**REMEDIED, **MORRIS}))
 PER_SIDE = {"quick": (32,), "default": (64,), "full": (64, 128)}
 BOUND = 0.02  # the kinetic-energy deviation and the velocity L2, both at every output
 GAIN = 2.0    # the shifted run's kinetic-energy deviation at most half the plain one's
@@ -119,8 +122,8 @@ def run(ctx: Context) -> Outcome:
         metrics[f"n{n}_time_ratio"] = remedied["seconds"] / plain["seconds"]
     table = markdown_table(["run", "viscosity", "max |KE/exact - 1| [%]", "KE/exact at t = 2", "max velocity L2 / U [%]",
                             "velocity L2 / U at t = 2 [%]", "steps", "wall [s]"], rows)
-    notes = ("The plain runs break up (summation density on the stretched lattice). The remedied run with the "
-             "scene's morris viscosity shows its floor: the eta^2 = 0.01 h^2 regularisation weakens the dissipation "
+    notes = ("The plain runs break up (summation density on the stretched lattice). The remedied run with "
+             "morris viscosity shows its floor: the eta^2 = 0.01 h^2 regularisation weakens the dissipation "
              "by about 1.5 %, so the kinetic energy creeps above the exact decay, linearly in t. "
              + " ".join(f"{n}^2: the remedies cost {metrics[f'n{n}_time_ratio']:.2f} x the plain run's wall time."
                         for n in PER_SIDE[ctx.profile]))
