@@ -141,8 +141,9 @@ class FastEngine:
 
     # -- steps 1-3 ------------------------------------------------------------------------------
     def _rates(self, state: State, offsets, neighbours, with_rate: bool = False):
-        """rho, p, a, (with_rate and continuity density) d rho/dt, and the shares of a that the energy budget
-        books (the viscosity's, the walls', by name) of the (cell-sorted) state over the neighbour list."""
+        """rho, p, a, (with_rate and continuity density) d rho/dt, the shares of a that the energy budget
+        books (the viscosity's, the walls', by name) and (shift_fused) the particle shift's sums, of the
+        (cell-sorted) state over the neighbour list."""
         passes, params, flags = self.passes, self.params, self.flags
         n, dim = state.x.shape
         g = gravity_ramp(state.t, self.ramp) * self.g
@@ -173,13 +174,12 @@ class FastEngine:
         shift_sums = np.empty((n, SUMS)) if flags.shift_fused else self._none
         passes.forces(state.x, v, state.m, rho, p, V, p_over_rho2, state.is_wall, offsets, neighbours,
                       self.box, g, params, L, a, a_visc, a_wall, shift_sums)
-        self._shift_sums = shift_sums if flags.shift_fused else None
         shares = {}  # the energy budget's: the viscosity's and the walls' shares of a
         if flags.viscosity:
             shares["viscosity"] = a_visc
         if flags.walls:
             shares["walls"] = a_wall
-        return rho, p, a, drho, shares
+        return rho, p, a, drho, shares, (shift_sums if flags.shift_fused else None)
 
     def _density_rate(self, state: State, offsets, neighbours, rho, V, g) -> tuple[np.ndarray, np.ndarray | None]:
         """d rho/dt and, with density diffusion, its diffusion term D alone."""
@@ -198,8 +198,9 @@ class FastEngine:
 
     def acceleration(self, state: State) -> np.ndarray:
         """Steps 1-3; may sort the state into cell order first (the caller re-reads its arrays). The
-        energy budget is given the shares of the viscosity and of the damped start."""
-        rho, _, a, _, shares = self._rates(state, *self._neighbours(state))
+        energy budget is given the shares of the viscosity and of the damped start. With shift_fused the
+        shift's sums at these positions are kept for ``step`` (leapfrog's a^(n+1) is its last evaluation)."""
+        rho, _, a, _, shares, self._shift_sums = self._rates(state, *self._neighbours(state))
         self.last_rho = rho  # for the run driver's watchdog
         self.book.forces(self._power_sums(state, a, shares))
         return a
@@ -237,7 +238,7 @@ class FastEngine:
         """Steps 1-3 at the state, returned in the state's own particle order. The state is unchanged."""
         work = state.copy()
         offsets, neighbours = self._build(work)
-        rho, p, a, drho, _ = self._rates(work, offsets, neighbours, with_rate=True)
+        rho, p, a, drho, _, _ = self._rates(work, offsets, neighbours, with_rate=True)
         back = self._back(state, work)
         out = Evaluation(rho=np.empty(state.n), p=np.empty(state.n), a=np.empty_like(state.x),
                          pairs=int(np.count_nonzero(pair_distances2(work.x, offsets, neighbours, self.box,
@@ -288,8 +289,10 @@ class FastEngine:
         """Steps 4-5 with the scene's integrator, then the scene's particle shifting (not the lecture's)."""
         self.integrator(state, dt, self.acceleration, self.density_rate if self.flags.continuity else None,
                         self.lower, self.box, self.book)
-        if self.flags.shifting:  # leapfrog's a^(n+1) was taken here, with the sums (shift_fused)
-            sums = self._shift_sums if self.flags.shift_fused else self._sums(state, *self._neighbours(state))
+        if self.flags.shifting:
+            sums, self._shift_sums = self._shift_sums, None  # leapfrog's a^(n+1) took them here (shift_fused)
+            if sums is None or len(sums) != state.n:
+                sums = self._sums(state, *self._neighbours(state))
             dr = self._shift(state, dt, sums)
             if self.flags.gravity:  # the shift's work: the potential energy it moves, -sum_i m_i dr_i . g
                 self.book.shifted(-fluid_dot(state.m, state.fluid, dr, np.broadcast_to(self.g[:state.dim], dr.shape)))
@@ -302,7 +305,7 @@ class FastEngine:
         """Velocity, density and pressure at ``points`` from the fluid particles (cell list)."""
         work = state.copy()
         cells, start, grid = self._sort(work, self.support)
-        rho, p, _, _, _ = self._rates(work, *build_list(work.x, cells, start, grid, self.support, state.dim,
+        rho, p, _, _, _, _ = self._rates(work, *build_list(work.x, cells, start, grid, self.support, state.dim,
                                                   self.flags.periodic))
         dim = state.dim
         V = np.where(work.is_wall, 0.0, work.m / rho)

@@ -44,7 +44,7 @@ class Flags(NamedTuple):
     damping: bool      # the damped start's velocity damping
     correction: bool   # kernel gradient correction of the pressure term
     shifting: bool     # particle shifting after each step
-    shift_fused: bool  # the shift's sums taken by the forces pass (leapfrog: a^(n+1) is at the shifted positions)
+    shift_fused: bool  # the shift's sums taken by the forces pass (leapfrog: a^(n+1) is at x^(n+1), where the shift is taken)
     walls: bool        # wall particles under a pressure: the forces pass gives their share (energy budget)
 
 

@@ -79,7 +79,9 @@ def symplectic_euler(state: State, dt: float, acceleration: Acceleration, densit
 def leapfrog(state: State, dt: float, acceleration: Acceleration, density_rate: DensityRate, lower, box,
              book: WorkBook) -> None:
     """Kick-drift-kick with one evaluation per step (a^(n+1) kept for the next step); with continuity
-    density the drift in two halves, rho advanced between them (rate at x^(n+1/2), v^(n+1/2))."""
+    density the drift in two halves, rho advanced between them (rate at x^(n+1/2), v^(n+1/2)). The
+    evaluation of a^(n+1) is the step's last and at its end positions: the engine's particle shift
+    takes its sums from it (Flags.shift_fused)."""
     if state.a is None:
         state.a = acceleration(state)
     _kick(state, 0.5 * dt, book)

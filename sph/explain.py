@@ -285,6 +285,19 @@ class Explanation:
     def passed(self) -> bool:
         return all(e <= TOLERANCE for e in self.checks.values())
 
+    @property
+    def x_moved(self) -> np.ndarray:
+        """x_i after the integrator's update and the scene's shift, back in the box on periodic axes
+        (a shift may carry the particle across): what the engine's step gives."""
+        if self.shift is None:
+            return self.x_new
+        d = self.scene.domain
+        lower, period = np.asarray(d.lower, float), np.subtract(d.upper, d.lower)
+        periodic = np.asarray(self.scene.periodic, bool)
+        x = self.x_new + self.shift
+        x[periodic] = lower[periodic] + np.mod(x[periodic] - lower[periodic], period[periodic])
+        return x
+
 
 def _relative(a, b, floor: float = 0.0) -> float:
     """max |a - b| / max(|a|, |b|, floor): ``floor`` is the quantity's physical scale, for values that
@@ -412,8 +425,7 @@ def _checks(e: Explanation, ev, pair_terms: list[str]) -> dict[str, float]:
         "pressure: EOS of that density vs engine": _relative(e.p_eos, ev.p[i], s.k),
         "terms: sum of the pieces vs engine's a_i": _relative(e.a_sum, ev.a[i], a_scale),
         "velocity update vs engine's step": _relative(e.v_new, e.v_engine, e.dt * a_scale),
-        "position update vs engine's step": _relative(e.x_new if e.shift is None else e.x_new + e.shift,
-                                                      e.x_engine, size),
+        "position update vs engine's step": _relative(e.x_moved, e.x_engine, size),
     }
     for name, parts in e.terms.items():
         checks[f"{name}: fluid + wall parts vs engine's term"] = _relative(sum(parts.values()),

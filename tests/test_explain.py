@@ -65,8 +65,7 @@ def test_the_printed_terms_sum_to_the_engine_acceleration(path):
     else:
         assert e.rho_state == e.rho_engine
         assert sum(e.drho.values()) == pytest.approx(e.drho_engine, rel=1e-12, abs=1e-12 * abs(e.drho_engine))
-    moved = e.x_new if e.shift is None else e.x_new + e.shift  # the integrator's update, then the scene's shift
-    assert moved == pytest.approx(e.x_engine, rel=1e-14, abs=1e-14)
+    assert e.x_moved == pytest.approx(e.x_engine, rel=1e-14, abs=1e-14)  # the integrator's update, the scene's shift
 
 
 def test_lecture_formulation_laplacian_viscosity_and_gaussian():
@@ -148,7 +147,8 @@ def test_explain_explains_every_registered_integrator(integrator, scene):
         if e.shift is None:
             np.testing.assert_array_equal(positions[-1], e.x_engine)
         else:  # the scene's particle shift follows the integrator's update
-            np.testing.assert_allclose(positions[-1] + e.shift, e.x_engine, rtol=0, atol=1e-14)
+            np.testing.assert_array_equal(positions[-1], e.x_new)
+            np.testing.assert_allclose(e.x_moved, e.x_engine, rtol=0, atol=1e-14)
         for equation, _, _ in e.update:
             assert equation in text
 
@@ -279,7 +279,7 @@ def test_explain_shows_the_particle_shift():
         "fluid.jitter": "0.1", "effects.particle_shifting": '{model="sun2017"}'})
     assert e.passed, e.checks
     assert e.shift is not None and np.linalg.norm(e.shift) > 1e-3 * np.linalg.norm(e.x_engine - e.x)
-    assert np.allclose(e.x_new + e.shift, e.x_engine, rtol=0, atol=1e-12)
+    assert np.allclose(e.x_moved, e.x_engine, rtol=0, atol=1e-12)
     text = render(e)
     for phrase in ("particle shifting sun2017 after each step", "dr_i = -C h U dt phi_i sum_j w_ij V_j gradW_ij"):
         assert phrase in text, phrase

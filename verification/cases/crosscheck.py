@@ -30,13 +30,15 @@ WHAT = ("On every shipped scene, and on two variants that run the lecture formul
 
 # The shipped physical scenes use the monaghan formulation; these variants put the lecture's own
 # terms (pressure averaging, Laplacian viscosity with lapW, the normalised Gaussian) through both
-# engines too, so that a slip in either engine's lecture terms is caught here.
+# engines too, so that a slip in either engine's lecture terms is caught here; the lecture's vortex
+# runs the lecture's method (the shipped scene's remedies unset: a None value removes the key).
 VARIANTS = {
     "hydrostatic_2d_lecture_laplacian": ("hydrostatic_2d.toml", {
         "discretisation.formulation": "lecture", "effects.viscosity": {"model": "laplacian", "mu": 1.0}}),
     "taylor_green_2d_gaussian_lecture": ("taylor_green_2d.toml", {
         "discretisation.kernel": "gaussian", "discretisation.h_over_dx": 1.3,
-        "discretisation.formulation": "lecture", "effects.viscosity.model": "laplacian"}),
+        "discretisation.formulation": "lecture", "effects.viscosity.model": "laplacian",
+        "discretisation.density": None, "effects.density_diffusion": None, "effects.particle_shifting": None}),
     # particle shifting where it moves every particle: a jittered lattice in a periodic box
     "taylor_green_2d_jittered_shifting": ("taylor_green_2d.toml", {
         "fluid.jitter": 0.1, "effects.particle_shifting": {"model": "sun2017"}}),
@@ -123,7 +125,10 @@ def _cases(quick: bool = False):
             node = table
             for part in sections:
                 node = node[part]
-            node[leaf] = value
+            if value is None:
+                node.pop(leaf, None)
+            else:
+                node[leaf] = value
         yield name, sph.parse_scene(table)
     for row in remedy_rows():
         yield remedy_name(row), remedy_scene(row, quick)

@@ -5,7 +5,7 @@ U = 1, c0 = 10 U:
 
 so max|v| decays as exp(-8 pi^2 t / Re) and the kinetic energy as exp(-16 pi^2 t / Re).
 
-Initial state. The shipped scene starts from a uniform lattice carrying the analytic velocity; the
+Initial state. The case starts from a uniform lattice carrying the analytic velocity; the
 density is the summation density of that lattice (rho0 everywhere, ``fluid.mass = rest_density``),
 so the pressure starts uniform at the background value, not at the analytic
 p = -rho U^2 (cos 4 pi x + cos 4 pi y) / 4 (the harness has no way to set a pressure: positions set

@@ -9,8 +9,8 @@ spread by particle shifting (Sun et al. 2017, C = 4) and carry the density by th
 equation with Molteni's diffusion (delta = 0.1), which does not depend on the arrangement; their
 viscosity is the laplacian form, since the Morris form's eta^2 regularisation under-dissipates by
 about 1.5 % (measured here: the kinetic energy creeps 5 % above the exact decay by t = 2). The
-remedied run is the shipped scene's configuration (since it met the bounds for about 1.45 times the
-plain wall time, the remedy rule of docs/physics.md). All runs take the scene's settings at h/dx = 2,
+remedied run is the shipped scene's configuration (it meets the bounds for 1.3 to 1.45 times the
+plain wall time, within the remedy rule's 1.5 of docs/physics.md). All runs take the scene's settings at h/dx = 2,
 no background pressure, c0 = 10 U; figures at every output (every 0.1 s):
 
     KE deviation   max_t |KE(t) / KE(0) / exp(-16 pi^2 t / Re) - 1|
