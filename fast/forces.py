@@ -21,7 +21,7 @@ from numba import prange
 from sph.fast.flags import ARTIFICIAL, FASTMATH, LAPLACIAN, MORRIS, Flags
 from sph.fast.geometry import components, separation
 from sph.fast.kernels import shape
-from sph.fast.shifting import shift_pair
+from sph.fast.shifting import SUMS, shift_pair
 
 
 def gravity_ramp(t: float, duration: float | None) -> float:
@@ -142,10 +142,10 @@ def compile_forces(flags: Flags) -> Callable:
             q0 = 0.0  # the shift's weighted gradient and completeness
             q1 = 0.0
             q2 = 0.0
-            fill = m[i] * inv_rho0 * w_self
+            fill = m[i] * inv_rho0 * w_self if SHIFT else 0.0
             if is_wall[i]:
                 if SHIFT:
-                    for comp in range(4):
+                    for comp in range(SUMS):
                         shift_sums[i, comp] = 0.0
                 for comp in range(DIM):
                     a[i, comp] = 0.0

@@ -279,24 +279,12 @@ class Explanation:
     drho: dict[str, float] = field(default_factory=dict)  # continuity density: d rho_i/dt by part
     drho_engine: float | None = None
     shift: np.ndarray | None = None   # particle shifting: dr_i after the integrator's update
+    x_moved: np.ndarray | None = None  # x_new plus the shift, wrapped on periodic axes: what the step gives
     checks: dict[str, float] = field(default_factory=dict)
 
     @property
     def passed(self) -> bool:
         return all(e <= TOLERANCE for e in self.checks.values())
-
-    @property
-    def x_moved(self) -> np.ndarray:
-        """x_i after the integrator's update and the scene's shift, back in the box on periodic axes
-        (a shift may carry the particle across): what the engine's step gives."""
-        if self.shift is None:
-            return self.x_new
-        d = self.scene.domain
-        lower, period = np.asarray(d.lower, float), np.subtract(d.upper, d.lower)
-        periodic = np.asarray(self.scene.periodic, bool)
-        x = self.x_new + self.shift
-        x[periodic] = lower[periodic] + np.mod(x[periodic] - lower[periodic], period[periodic])
-        return x
 
 
 def _relative(a, b, floor: float = 0.0) -> float:
@@ -360,7 +348,8 @@ def _terms_by_kind(engine: ReferenceEngine, state: State, pairs: Pairs, fields: 
 def _traced_step(engine: ReferenceEngine, state: State, dt: float, pid: int):
     """Steps 4-5: the scene's integrator (reference/integrate.py) run on a copy of the state, with every
     update it makes at particle ``pid``: ([(equation, value, unit)], x_new, v_new), x_new and v_new
-    being its last position and velocity update."""
+    being its last position and velocity update, then the scene's shift dr_i (or None) and x_i after it
+    (wrapped by the engine: a shift may carry the particle across a periodic face)."""
     traced = state.copy()
     k = _by_id(traced, pid)
     update: list[tuple[str, np.ndarray, str]] = []
@@ -371,8 +360,10 @@ def _traced_step(engine: ReferenceEngine, state: State, dt: float, pid: int):
         raise ValueError(f"sph explain cannot take the integrator {engine.scene.time.integrator!r} apart: "
                          "reference/integrate.py does not trace its position and velocity updates "
                          "(trace(equation, values, unit) after each)")
-    shift = engine.shift(traced, dt)[k] if engine.scene.effects.particle_shifting is not None else None
-    return update, last["m"], last["m/s"], shift
+    if engine.scene.effects.particle_shifting is None:
+        return update, last["m"], last["m/s"], None, last["m"]
+    shift = engine.shift(traced, dt)[k]
+    return update, last["m"], last["m/s"], shift, engine.wrap((last["m"] + shift)[None, :])[0]
 
 
 def _density_rate_parts(engine: ReferenceEngine, state: State, pairs: Pairs, rho: np.ndarray, i: int
@@ -474,7 +465,7 @@ def explain(path: str | Path, particles: int = DEFAULT_PARTICLES, step: int = 0,
     terms = _terms_by_kind(engine, state, pairs, fields, i)                      # step 3
     a_sum = sum((piece for parts in terms.values() for piece in parts.values()), np.zeros(scene.dim))
 
-    update, x_new, v_new, shift = _traced_step(engine, state, dt, pid)           # steps 4-5
+    update, x_new, v_new, shift, x_moved = _traced_step(engine, state, dt, pid)           # steps 4-5
     after = state.copy()                                                         # and the engine's step
     engine.step(after, dt)
     k = _by_id(after, pid)
@@ -495,7 +486,8 @@ def explain(path: str | Path, particles: int = DEFAULT_PARTICLES, step: int = 0,
         term_info={term.name: (_where(term), term.formula) for term in engine.terms},
         lecture={term.name: _lecture_value(scene, term, pairs, fields, i) for term in engine.terms},
         bounds=dt_bounds(scene, *step_maxima(scene, state)), depth=_depth(scene, state, i),
-        rho_state=rho_state, drho=drho, drho_engine=None if ev.drho is None else float(ev.drho[i]), shift=shift)
+        rho_state=rho_state, drho=drho, drho_engine=None if ev.drho is None else float(ev.drho[i]), shift=shift,
+        x_moved=x_moved)
     e.checks = _checks(e, ev, [term.name for term in engine.terms if term.pairwise])
     return e
 
