@@ -1,24 +1,42 @@
 """The ``sph`` console script: Ctrl-C is answered from the very first moment, imports included.
 
-The command's modules (Numba, SciPy, matplotlib) take seconds to import; a Ctrl-C then, or at any
-moment outside a run's own signal handling, ends with one line and exit status 130, never a
-traceback. ``sph.cli`` does the work.
+The command's modules (NumPy, Numba, SciPy, matplotlib) take seconds to import. A Ctrl-C then must
+not raise: a KeyboardInterrupt that lands inside a C extension's own import is turned into an
+``ImportError`` by that extension (NumPy's ``PyCapsule_Import`` does) and would reach the user as a
+traceback. So while they import, SIGINT ends the process at once with one line and exit status 130
+(nothing has been written yet); afterwards, and at any moment outside a run's own signal handling,
+the KeyboardInterrupt is caught below. ``sph.cli`` does the work.
 """
 
 from __future__ import annotations
 
+import os
+import signal
 import sys
 
 EXIT_INTERRUPTED = 130  # as the shell reports a Ctrl-C
 
 
+def _interrupted() -> int:
+    print("sph: interrupted", file=sys.stderr, flush=True)
+    return EXIT_INTERRUPTED
+
+
+def _exit_at_once(signum: int, frame: object) -> None:
+    """SIGINT during the imports: no state to save, so end now rather than raise inside an import."""
+    os._exit(_interrupted())
+
+
 def main(argv: list[str] | None = None) -> int:
+    previous = signal.signal(signal.SIGINT, _exit_at_once)
     try:
-        from sph.cli import main as cli_main  # the heavy imports, inside the guard
+        from sph.cli import main as cli_main  # the heavy imports, under the handler above
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    try:
         return cli_main(argv)
     except KeyboardInterrupt:
-        print("sph: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return _interrupted()
 
 
 if __name__ == "__main__":
