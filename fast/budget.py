@@ -3,11 +3,12 @@
 
 from __future__ import annotations
 
-import numba
 from numba import prange
 
+from sph.fast.jit import loop
 
-@numba.njit(cache=True, parallel=True)
+
+@loop
 def power_sums(m, is_wall, a_k, v, a):
     """(sum_i m_i a_k,i . v_i, sum_i m_i a_k,i . a_i) over the fluid particles: a term's power at the
     current velocity and its rate of change under a kick."""

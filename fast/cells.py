@@ -15,6 +15,7 @@ import numpy as np
 from numba import prange
 
 from sph.core.protocol import RunDiverged
+from sph.fast.jit import loop
 
 
 @dataclass
@@ -63,7 +64,7 @@ def make_grid(x: np.ndarray, support: float, periodic: tuple[bool, ...], lower: 
     return CellGrid(lo, edge, count, per, box)
 
 
-@numba.njit(cache=True, parallel=True)
+@loop
 def cell_of(x, lower, edge, count, out):
     """Linear cell index of every particle (x fastest), clipped into the grid."""
     n, dim = x.shape

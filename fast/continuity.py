@@ -12,6 +12,7 @@ from numba import prange
 
 from sph.fast.flags import ANTUONO, FASTMATH, FOURTAKAS, MOLTENI, Flags
 from sph.fast.geometry import components, separation
+from sph.fast.jit import loop
 from sph.fast.kernels import shape
 
 
@@ -48,7 +49,7 @@ def compile_density_gradient(flags: Flags) -> Callable:
     KERNEL, DIM = flags.kernel, flags.dim
     PX, PY, PZ = flags.periodic
 
-    @numba.njit(cache=True, parallel=True, fastmath=FASTMATH)
+    @loop(fastmath=FASTMATH)
     def density_gradient(x, rho, V, L, is_wall, offsets, neighbours, box, params, G):
         """G_i = grad rho_i^L = sum_{j fluid} (rho_j - rho_i) L_i gradW_ij V_j for fluid particles, 0 for
         walls (reference/density.py: renormalised_gradient; L_i from the fluid neighbours too)."""
@@ -83,7 +84,7 @@ def compile_continuity(flags: Flags) -> Callable:
     PX, PY, PZ = flags.periodic
     DIFFUSION, ADAMI = flags.diffusion, flags.adami
 
-    @numba.njit(cache=True, parallel=True, fastmath=FASTMATH)
+    @loop(fastmath=FASTMATH)
     def continuity(x, v, m, rho, V, is_wall, offsets, neighbours, box, g, params, G, drho, D):
         """d rho_i/dt = sum_j m_j v_ij . gradW_ij + delta h c0 sum_{j fluid} psi_ij . gradW_ij V_j for
         every particle (walls at rest; the diffusion between fluid particles only); 0 for Adami

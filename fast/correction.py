@@ -15,6 +15,7 @@ from numba import prange
 from sph.core.registry import CORRECTION_MIN_DET
 from sph.fast.flags import FASTMATH, Flags
 from sph.fast.geometry import separation
+from sph.fast.jit import loop
 from sph.fast.kernels import shape
 
 
@@ -57,7 +58,7 @@ def compile_correction(flags: Flags) -> Callable:
     KERNEL, DIM = flags.kernel, flags.dim
     PX, PY, PZ = flags.periodic
 
-    @numba.njit(cache=True, parallel=True, fastmath=FASTMATH)
+    @loop(fastmath=FASTMATH)
     def correction(x, V, is_wall, offsets, neighbours, box, params, L):
         """L_i for every particle (9 entries, row-major; the identity for walls and nearly empty kernels)."""
         h, norm, support2 = params.h, params.norm, params.support2

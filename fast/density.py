@@ -11,6 +11,7 @@ from numba import prange
 
 from sph.fast.flags import FASTMATH, Flags
 from sph.fast.geometry import separation
+from sph.fast.jit import loop
 from sph.fast.kernels import shape
 
 
@@ -25,7 +26,7 @@ def compile_density(flags: Flags) -> Callable:
     KERNEL, DIM = flags.kernel, flags.dim
     PX, PY, PZ = flags.periodic
 
-    @numba.njit(cache=True, parallel=True, fastmath=FASTMATH)
+    @loop(fastmath=FASTMATH)
     def density(x, m, offsets, neighbours, box, params, rho):
         """rho_i = m_i W(0) + sum_j m_j W_ij over i's listed neighbours within the support."""
         h, norm, support2 = params.h, params.norm, params.support2

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-import numba
 import numpy as np
 from numba import prange
 
@@ -23,6 +22,7 @@ from sph.fast.cells import cell_of, counting_sort, make_grid
 from sph.fast.flags import ANTUONO, flags_for, params_for
 from sph.fast.forces import gravity_ramp, velocity_damping_rate
 from sph.fast.integrate import INTEGRATORS, drift
+from sph.fast.jit import loop
 from sph.fast.neighbours import build_list, max_displacement2, pair_distances2
 from sph.fast.passes import compile_passes
 from sph.fast.shifting import SUMS
@@ -36,7 +36,7 @@ def _pad3(values, fill=0.0) -> np.ndarray:
     return out
 
 
-@numba.njit(cache=True, parallel=True)
+@loop
 def _gather_rows(src, order, dst):
     for k in prange(len(order)):
         for c in range(src.shape[1]):

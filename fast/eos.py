@@ -9,6 +9,7 @@ import numba
 from numba import prange
 
 from sph.fast.flags import Flags
+from sph.fast.jit import loop
 
 
 @numba.njit(cache=True, inline="always")
@@ -33,7 +34,7 @@ def compile_pressure(flags: Flags) -> Callable:
     """The EOS pass for one set of flags (the clamp at zero compiled in where the scene asks)."""
     CLAMP = flags.clamp
 
-    @numba.njit(cache=True, parallel=True)
+    @loop
     def pressure(rho, params, p):
         """p_i from rho_i for every particle; clamp_negative: p_i <- max(p_i, 0)."""
         rho0, k, gamma, background = params.rho0, params.k, params.gamma, params.background

@@ -20,6 +20,7 @@ from numba import prange
 
 from sph.fast.flags import ARTIFICIAL, FASTMATH, LAPLACIAN, MORRIS, Flags
 from sph.fast.geometry import components, separation
+from sph.fast.jit import loop
 from sph.fast.kernels import shape
 from sph.fast.shifting import SUMS, shift_pair
 
@@ -99,7 +100,7 @@ def viscosity_artificial(m_j, alpha, c0, h, eta2, rho_i, rho_j, r2, dW_r, v_ij, 
     return 0.0
 
 
-@numba.njit(cache=True, parallel=True)
+@loop
 def per_particle(m, rho, p, V, p_over_rho2):
     """V_i = m_i / rho_i and p_i / rho_i^2, once per evaluation instead of once per pair."""
     for i in prange(len(m)):
@@ -114,7 +115,7 @@ def compile_forces(flags: Flags) -> Callable:
     LECTURE, PRESSURE, GRAVITY, VISCOSITY = flags.lecture, flags.pressure, flags.gravity, flags.viscosity
     DAMPING, CORRECTION, WALLS, SHIFT = flags.damping, flags.correction, flags.walls, flags.shift_fused
 
-    @numba.njit(cache=True, parallel=True, fastmath=FASTMATH)
+    @loop(fastmath=FASTMATH)
     def forces(x, v, m, rho, p, V, p_over_rho2, is_wall, offsets, neighbours, box, g, params, L, a, a_visc, a_wall,
                shift_sums):
         """a_i = gravity + pressure term + viscosity term for every fluid particle i, 0 for walls

@@ -11,16 +11,16 @@ from __future__ import annotations
 
 from typing import Callable
 
-import numba
 import numpy as np
 from numba import prange
 
 from sph.core import registry
 from sph.core.budget import WorkBook
 from sph.core.state import State
+from sph.fast.jit import loop
 
 
-@numba.njit(cache=True, parallel=True)
+@loop
 def kick(v, a, is_wall, dt):
     """v_i += dt a_i for fluid particles."""
     n, dim = v.shape
@@ -30,7 +30,7 @@ def kick(v, a, is_wall, dt):
                 v[i, k] += dt * a[i, k]
 
 
-@numba.njit(cache=True, parallel=True)
+@loop
 def drift(x, v, is_wall, dt, lower, box):
     """x_i += dt v_i for fluid particles, then back into [lower, lower + box) on periodic axes."""
     n, dim = x.shape
@@ -42,7 +42,7 @@ def drift(x, v, is_wall, dt, lower, box):
                     x[i, k] = lower[k] + np.mod(x[i, k] - lower[k], box[k])
 
 
-@numba.njit(cache=True, parallel=True)
+@loop
 def advance_density(rho, drho, dt):
     """rho_i += dt (d rho/dt)_i for every particle (continuity density)."""
     for i in prange(len(rho)):

@@ -6,12 +6,12 @@ from __future__ import annotations
 import math
 from typing import Callable
 
-import numba
 from numba import prange
 
 from sph.fast.cells import cell_index, n_pieces, neighbour_range
 from sph.fast.flags import Flags
 from sph.fast.geometry import minimum_image
+from sph.fast.jit import loop
 from sph.fast.kernels import shape
 
 
@@ -21,7 +21,7 @@ def compile_interpolate(flags: Flags) -> Callable:
     PX, PY, PZ = flags.periodic
     PIECES = n_pieces(DIM)
 
-    @numba.njit(cache=True, parallel=True)
+    @loop
     def interpolate(points, x, V, values, cell_lower, edge, count, start, periodic, box, params, out, shepard):
         """out[p] = sum_j values_j V_j W(|x_p - x_j|) and, in its last column, sum_j V_j W (V_j = 0
         for walls); with ``shepard`` the values are divided by that sum where it is positive."""

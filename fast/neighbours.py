@@ -10,12 +10,12 @@ from __future__ import annotations
 
 from functools import lru_cache
 
-import numba
 import numpy as np
 from numba import prange
 
 from sph.fast.cells import n_pieces, neighbour_range
 from sph.fast.geometry import minimum_image, separation
+from sph.fast.jit import loop
 
 
 @lru_cache(maxsize=None)
@@ -25,7 +25,7 @@ def compile_list(dim: int, periodic: tuple[bool, bool, bool]):
     PX, PY, PZ = periodic
     PIECES = n_pieces(dim)
 
-    @numba.njit(cache=True, parallel=True)
+    @loop
     def count(x, cell, start, cell_count, cell_periodic, box, reach2, counts):
         for i in prange(len(cell)):
             c = cell[i]
@@ -37,7 +37,7 @@ def compile_list(dim: int, periodic: tuple[bool, bool, bool]):
                         found += 1
             counts[i] = found
 
-    @numba.njit(cache=True, parallel=True)
+    @loop
     def fill(x, cell, start, cell_count, cell_periodic, box, reach2, offsets, neighbours):
         for i in prange(len(cell)):
             c = cell[i]
@@ -65,7 +65,7 @@ def build_list(x, cell, start, grid, reach: float, dim: int, periodic: tuple[boo
     return offsets, neighbours
 
 
-@numba.njit(cache=True, parallel=True)
+@loop
 def max_displacement2(x, x_built, box):
     """max_i |x_i - x_i(built)|^2, the minimum image on periodic axes (box > 0: a particle wrapped
     into the box has moved by its step, not by the period): the list is stale once this exceeds
@@ -81,7 +81,7 @@ def max_displacement2(x, x_built, box):
     return d2.max() if n else 0.0
 
 
-@numba.njit(cache=True, parallel=True)
+@loop
 def pair_distances2(x, offsets, neighbours, box, dim):
     """Squared minimum-image distance of every listed pair (to count the interacting ones)."""
     out = np.empty(len(neighbours))

@@ -17,6 +17,7 @@ from numba import prange
 from sph.core.registry import SHIFT_FULL, SHIFT_N, SHIFT_NONE, SHIFT_R
 from sph.fast.flags import FASTMATH, Flags
 from sph.fast.geometry import separation
+from sph.fast.jit import loop
 from sph.fast.kernels import shape
 
 SUMS = 4  # columns of the sums: the weighted gradient (3 components), the completeness
@@ -36,7 +37,7 @@ def shift_pair(W_ij, dW_r, W_dx, V_j):
     return (1.0 + SHIFT_R * (W_ij / W_dx) ** SHIFT_N) * V_j * dW_r, V_j * W_ij
 
 
-@numba.njit(cache=True, parallel=True)
+@loop
 def displacement(sums, is_wall, scale, dr):
     """dr_i = -scale phi(fill_i) sum_j [1 + R (W_ij/W(dx))^n] V_j gradW_ij for fluid particles (scale =
     C h U dt), 0 for walls; ``sums`` holds the gradient's components and the completeness fill_i."""
@@ -52,7 +53,7 @@ def compile_shift_sums(flags: Flags) -> Callable:
     KERNEL, DIM = flags.kernel, flags.dim
     PX, PY, PZ = flags.periodic
 
-    @numba.njit(cache=True, parallel=True, fastmath=FASTMATH)
+    @loop(fastmath=FASTMATH)
     def shift_sums(x, m, is_wall, offsets, neighbours, box, params, sums):
         """sums_i = (sum_j c_ij x_ij, m_i/rho0 W(0) + sum_j V_j W_ij) for every fluid particle, 0 for
         walls (``shift_pair``)."""

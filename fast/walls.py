@@ -13,6 +13,7 @@ from numba import prange
 from sph.fast.eos import tait_density
 from sph.fast.flags import Flags
 from sph.fast.geometry import components, separation
+from sph.fast.jit import loop
 from sph.fast.kernels import shape
 
 
@@ -34,7 +35,7 @@ def compile_walls(flags: Flags) -> Callable:
     PX, PY, PZ = flags.periodic
     PRESSURE, CLAMP = flags.pressure, flags.clamp
 
-    @numba.njit(cache=True, parallel=True)
+    @loop
     def walls(x, v, rho, p, is_wall, offsets, neighbours, box, g, params, v_eff):
         """Wall entries of p, rho (inverse EOS) and v_eff from the fluid neighbours; a wall particle
         with no fluid in reach gets p = 0 and v = 0. Without a pressure effect p stays 0."""
