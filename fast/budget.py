@@ -24,3 +24,17 @@ def power_sums(m, is_wall, a_k, v, a):
         power += weight * p_i
         drift += weight * q_i
     return power, drift
+
+
+@loop
+def fluid_work(m, is_wall, dr, g):
+    """sum_i m_i dr_i . g over the fluid particles: gravity's work along a displacement, which the
+    particle shift books (the same sum as sph/core/budget.py's fluid_dot, without its masked copies)."""
+    total = 0.0
+    for i in prange(len(m)):
+        s = 0.0
+        for c in range(dr.shape[1]):
+            s += dr[i, c] * g[c]
+        weight = 0.0 if is_wall[i] else m[i]
+        total += weight * s
+    return total

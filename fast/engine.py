@@ -17,7 +17,7 @@ from sph.core.budget import WorkBook, fluid_dot, scene_work_terms
 from sph.core.protocol import Evaluation
 from sph.core.scene import Scene
 from sph.core.state import State, ball_count, state_bytes
-from sph.fast.budget import power_sums
+from sph.fast.budget import fluid_work, power_sums
 from sph.fast.cells import cell_of, counting_sort, make_grid
 from sph.fast.flags import ANTUONO, flags_for, params_for
 from sph.fast.forces import gravity_ramp, velocity_damping_rate
@@ -295,7 +295,7 @@ class FastEngine:
                 sums = self._sums(state, *self._neighbours(state))
             dr = self._shift(state, dt, sums)
             if self.flags.gravity:  # the shift's work: the potential energy it moves, -sum_i m_i dr_i . g
-                self.book.shifted(-fluid_dot(state.m, state.fluid, dr, np.broadcast_to(self.g[:state.dim], dr.shape)))
+                self.book.shifted(-fluid_work(state.m, state.is_wall, dr, self.g))
             drift(state.x, dr, state.is_wall, 1.0, self.lower, self.box)  # x_i += dr_i, wrapped
         state.t += dt
         state.step += 1
