@@ -196,6 +196,10 @@ def test_run_writes_a_complete_run_folder(tmp_path: Path, capsys) -> None:
     assert [round(d["t"], 9) for d in diags] == [0.0, 0.001, 0.002]
     assert all({"kinetic", "total_energy", "momentum", "max_density_error"} <= set(d) for d in diags)
     assert metrics["summary"]["particles"] == 168
+    s = metrics["summary"]  # the driver's share: what is outside the engine's steps, first step left out
+    assert 0 < s["engine_step_s"] < s["wall_time_s"] and s["driver_s"] > 0
+    assert s["driver_share"] == pytest.approx(s["driver_s"] / s["engine_step_s"])
+    assert any(line.startswith("- the engine's steps:") and "% of the engine's" in line for line in report)
 
     figures = sorted((folder / "figures").glob("*.png"))
     assert figures and all(f.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for f in figures)

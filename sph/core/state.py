@@ -90,8 +90,13 @@ class State:
 
 
 def max_norm(vectors: np.ndarray, where: np.ndarray) -> float:
-    """max |vectors_i| over the rows where ``where`` holds, 0 if none (no copies of the (N, d) array)."""
-    return math.sqrt(float(np.max(np.einsum("ij,ij->i", vectors, vectors), where=where, initial=0.0)))
+    """max |vectors_i| over the rows where ``where`` holds, 0 if none (no copies of the (N, d) array).
+    The largest row of all is the answer when ``where`` holds there (a masked reduction costs more)."""
+    squares = np.einsum("ij,ij->i", vectors, vectors)
+    top = int(np.argmax(squares)) if len(squares) else 0
+    if len(squares) and where[top]:
+        return math.sqrt(float(squares[top]))
+    return math.sqrt(float(np.max(squares, where=where, initial=0.0)))
 
 
 def lattice_shape(lower: tuple[float, ...], upper: tuple[float, ...], dx: float) -> tuple[int, ...]:

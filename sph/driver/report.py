@@ -233,6 +233,9 @@ def write_run_report(result: RunResult) -> None:
              f"- particles: {s['particles']:,} ({s['fluid_particles']:,} fluid); steps: {s['steps']:,}; "
              f"wall time: {s['wall_time_s']:.2f} s ({s['steps_per_second']:.1f} steps/s, "
              f"{s['ns_per_particle_step']:.0f} ns per particle-step)\n",
+             *([f"- the engine's steps: {s['engine_step_s']:.2f} s; the driver (watchdog, time step, diagnostics, "
+                f"output): {s['driver_s']:.2f} s, {100 * s['driver_share']:.0f} % of the engine's (the first step, "
+                "with its compilation, counts for neither)\n"] if "driver_share" in s else []),
              *status_lines(result),
              "\n## Result at the end\n",
              "| figure | value |", "|---|---|"]

@@ -139,6 +139,8 @@ def resume(folder: str | Path, t_end: float | None = None, progress: bool = Fals
         run.next_output = cp.driver["next_output"]
         run.dt_first = cp.driver["dt_first"]
         run.wall_before = cp.driver["wall_time"]
+        run.engine_time = float(cp.driver.get("engine_time", 0.0))
+        run.first_before = float(cp.driver.get("first_steps", 0.0))
         run.checkpointed = cp.state.step
         try:
             if run.probes:
@@ -196,6 +198,9 @@ class Run:
         self.next_output = scene.output_every
         self.dt_first: float | None = None
         self.wall_before = 0.0      # wall time spent before a resume
+        self.engine_time = 0.0      # wall time inside the engine's steps (the rest is the driver's)
+        self.first_step = 0.0       # this process's first engine step (compilation or the cache load)
+        self.first_before = 0.0     # the first steps of the processes before a resume
         self.checkpointed: int | None = None  # step of the last checkpoint written
         self.good: State | None = None        # the state before the current step (the watchdog's)
         self.probes = Probes(scene)           # [[output.probe]]: sample times and series
@@ -222,7 +227,8 @@ class Run:
 
     def checkpoint(self) -> None:
         driver = {"engine": self.engine, "next_output": self.next_output, "dt_first": self.dt_first,
-                  "wall_time": self.wall_before + time.perf_counter() - self.start, "records": self.records}
+                  "wall_time": self.wall_before + time.perf_counter() - self.start, "records": self.records,
+                  "engine_time": self.engine_time, "first_steps": self.first_before + self.first_step}
         if self.probes:
             driver["probes"] = self.probes.state()
         driver["work"] = self.eng.book.state().tolist()  # the energy budget (JSON floats round-trip exactly)
@@ -281,7 +287,11 @@ class Run:
             good = self.good = state.copy_into(self.good)
             dt = min(dt, t_end - state.t)
             try:
+                start = time.perf_counter()
                 self.eng.step(state, dt)
+                spent = time.perf_counter() - start
+                self.engine_time += spent
+                self.first_step = self.first_step or spent
                 failure = check_state(self.scene, state, self.eng.last_rho)
             except RunDiverged as e:  # raised inside the engine (e.g. the cell grid met non-finite x)
                 failure = check_state(self.scene, state, None) or Failure(state.step, state.t, str(e))
@@ -345,6 +355,13 @@ class Run:
             "ns_per_particle_step": 1e9 * wall / max(1, state.step) / state.n,
             "particles": state.n, "fluid_particles": state.n_fluid,
         }
+        # the driver's share: everything but the engine's steps (watchdog, time step, diagnostics, output),
+        # over the engine's step time; this process's first step (compilation) counts for neither
+        first = self.first_before + self.first_step
+        engine = self.engine_time - first
+        if engine > 0:
+            result.summary.update(engine_step_s=engine, driver_s=wall - self.engine_time,
+                                  driver_share=(wall - self.engine_time) / engine)
         result.summary["energy_budget"] = budget_summary(self.records)
         if self.probes:
             result.probes = self.probes.arrays()

@@ -101,7 +101,8 @@ def check_state(scene: Scene, state: State, rho: np.ndarray | None) -> Failure |
                             f"max |v| = {v_max:.3g} m/s exceeds {SPEED_LIMIT:g} c0 = {limit:.3g} m/s")
     if rho is not None and scene.effects.pressure is not None:
         rho0 = scene.fluid.rho0
-        rho_max = float(np.max(rho, where=fluid, initial=0.0))
+        top = int(np.argmax(rho)) if len(rho) else 0  # the largest of all is the fluid's if a fluid particle holds it
+        rho_max = float(rho[top]) if len(rho) and fluid[top] else float(np.max(rho, where=fluid, initial=0.0))
         if not rho_max <= DENSITY_LIMIT * rho0:  # also catches NaN
             ratio = np.where(fluid, rho, 0.0) / rho0
             return _failure(state, ~(ratio <= DENSITY_LIMIT) & fluid,
@@ -118,10 +119,14 @@ def _through_walls(scene: Scene, state: State) -> Failure | None:
         return None
     thick = wall_layers(scene) * scene.discretisation.dx
     lower, upper = np.array(box.lower) - thick, np.array(box.upper) + thick
+    closed = ~np.array(scene.periodic)
+    # first every particle against the bounds of the closed axes (a masked reduction along axis 0 costs
+    # ten times more): the wall particles lie inside their own outer layer, so only fluid can fail this
+    if not (np.any(state.x < np.where(closed, lower, -math.inf)) or np.any(state.x > np.where(closed, upper, math.inf))):
+        return None
     fluid = state.fluid[:, None]
     low = np.min(state.x, axis=0, where=fluid, initial=math.inf)
     high = np.max(state.x, axis=0, where=fluid, initial=-math.inf)
-    closed = ~np.array(scene.periodic)
     if not np.any(closed & ((low < lower) | (high > upper))):
         return None
     out = state.fluid & np.any(closed & ((state.x < lower) | (state.x > upper)), axis=1)
