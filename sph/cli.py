@@ -14,7 +14,7 @@ from sph.driver.animate import add_parser as add_animate_parser
 from sph.driver.engines import ENGINES
 from sph.driver.run import resume, simulate
 from sph.explain import add_parser as add_explain_parser
-from sph.verification.bench import SIZES, bench
+from sph.verification.bench import bench
 from sph.verification.converge import add_parser as add_converge_parser
 from sph.verification.cost import add_parser as add_cost_parser
 from sph.verification.crosscheck import RTOL_EVALUATION, RTOL_POSITIONS, crosscheck
@@ -53,10 +53,11 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    sizes = tuple(args.sizes) if args.sizes else SIZES[args.dim]
-    bench(dim=args.dim, sizes=sizes, threads=args.threads, steps=args.steps, out=args.out,
-          reference=not args.no_reference)
-    return 0
+    sizes = tuple(args.sizes) if args.sizes else None
+    results = bench(dim=args.dim, sizes=sizes, threads=args.threads, steps=args.steps, out=args.out,
+                    reference=not args.no_reference, repeat=args.repeat, remedies_only=args.remedies,
+                    against=args.against, update_baseline=args.update_baseline)
+    return 1 if results.get("slower") else 0
 
 
 def cmd_crosscheck(args: argparse.Namespace) -> int:
@@ -104,6 +105,15 @@ def parser() -> argparse.ArgumentParser:
     bench.add_argument("--threads", type=options.threads, default=None, help="Numba threads (default: all cores)")
     bench.add_argument("--steps", type=options.steps, default=10, help="warm steps timed per size (median)")
     bench.add_argument("--no-reference", action="store_true", help="skip the reference engine")
+    bench.add_argument("--remedies", action="store_true",
+                       help="only each remedy's cost over the plain step and where it goes (at --sizes, default 1e5)")
+    bench.add_argument("--repeat", type=options.whole(1, 20), default=1,
+                       help="runs per size, in fresh processes: their spread is each figure's noise (default 1)")
+    bench.add_argument("--against", metavar="FILE", default=None,
+                       help="compare with a baseline, e.g. verification/bench_baseline.json; exit 1 if a figure "
+                            "got slower by more than its noise")
+    bench.add_argument("--update-baseline", action="store_true",
+                       help="write these figures to verification/bench_baseline.json (use --repeat 3 or more)")
     bench.add_argument("--out", default="reports", help="parent folder of the run folder")
     bench.set_defaults(func=cmd_bench)
 

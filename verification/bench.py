@@ -7,6 +7,13 @@ three) and counts the interacting pairs. The list is rebuilt only when a particl
 the skin, which at fixed dt/h happens every ``interval`` steps independent of N; the interval is
 measured once on a full small dam break, and the effective cost per step is
 step + rebuild / interval. The reference engine is timed in-process at N <= 8 000.
+
+Where the time goes: each warm step is also timed pass by pass (``PassClock``: the engine's
+compiled passes and its list build, wrapped), the rest being the integrator's loops, the energy
+budget's sums and the Python between them. ``--repeat K`` runs every size K times (fresh processes);
+the half-range of the K medians is the figure's noise, and ``--against FILE`` says which figures
+moved by more than the noise of both runs (verification/bench_baseline.json is the committed one,
+rewritten by ``--update-baseline``).
 """
 
 from __future__ import annotations
@@ -25,7 +32,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 import sph
-from sph.core.files import read_toml
+from sph.core.files import InputError, read_json, read_toml
 from sph.core.schema import SceneError
 from sph.driver.engines import make_engine
 from sph.driver.environment import environment
@@ -38,6 +45,9 @@ ROOT = Path(__file__).resolve().parent.parent
 SCENE = ROOT / "scenes" / "dam_break_2d.toml"
 SIZES = {2: (1e4, 3e4, 1e5, 3e5, 1e6), 3: (1e4, 3e4, 1e5, 3e5)}
 REFERENCE_SIZES = (1000, 2000, 4096, 8000)
+BASELINE = ROOT / "verification" / "bench_baseline.json"
+NOISE_FLOOR = 0.02  # a figure within 2 % of the baseline never counts as moved (clock and frequency jitter)
+OTHER = "other"  # the breakdown's rest: integrator loops, energy-budget sums, Python between the passes
 
 
 # The remedies of docs/physics.md on the same dam break, each timed against the plain "flowing" step.
@@ -95,6 +105,39 @@ def dx_for(n: float, dim: int) -> float:
 
 # ---- worker: one size in its own process --------------------------------------------------------
 
+class PassClock:
+    """Wall time of each of a fast engine's compiled passes and of its list build, summed over the
+    calls it sees. The callables are wrapped, not changed, so the arithmetic is the engine's own."""
+
+    def __init__(self, engine):
+        self.seconds: dict[str, float] = {}
+        engine.passes = engine.passes._replace(
+            **{name: self._timed(name, f) for name, f in engine.passes._asdict().items()})
+        engine._build = self._timed("list rebuild", engine._build)
+
+    def _timed(self, name: str, f):
+        def call(*args):
+            start = time.perf_counter()
+            try:
+                return f(*args)
+            finally:
+                self.seconds[name] = self.seconds.get(name, 0.0) + time.perf_counter() - start
+        return call
+
+
+def breakdown(eng, state, dt: float, steps: int) -> dict[str, float]:
+    """Seconds per step in each pass over ``steps`` more steps, and the rest as ``OTHER``; a list
+    rebuild that falls among them is left out (the bench prices rebuilds on their own)."""
+    clock = PassClock(eng)
+    start = time.perf_counter()
+    for _ in range(steps):
+        eng.step(state, dt)
+    total = time.perf_counter() - start - clock.seconds.pop("list rebuild", 0.0)
+    per_step = {name: s / steps for name, s in sorted(clock.seconds.items(), key=lambda kv: -kv[1])}
+    per_step[OTHER] = max(0.0, total / steps - sum(per_step.values()))
+    return per_step
+
+
 def worker(engine: str, dim: int, n: float, steps: int, variant: str = "default") -> dict:
     t0 = time.perf_counter()
     import numba  # imported here on purpose: its import is part of the start-up time measured
@@ -125,6 +168,7 @@ def worker(engine: str, dim: int, n: float, steps: int, variant: str = "default"
             eng._build(state)
             rebuilds.append(time.perf_counter() - start)
         out["rebuild_s"] = float(np.median(rebuilds))
+        out["breakdown_s"] = breakdown(eng, state, dt, steps)
     out["peak_rss_bytes"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     out["pairs"] = int(eng.evaluate(state).pairs)
     return out
@@ -137,6 +181,24 @@ def run_worker(engine: str, dim: int, n: float, steps: int, env: dict, variant: 
     if done.returncode != 0:
         raise RuntimeError(f"bench worker failed ({' '.join(cmd)}):\n{done.stderr[-2000:]}")
     return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def measure(engine: str, dim: int, n: float, steps: int, env: dict, variant: str = "default", repeat: int = 1,
+            interval: float | None = None) -> dict:
+    """One size, ``repeat`` times in fresh processes: the median run's figures, the effective step
+    (with the list rebuild every ``interval`` steps, fast engine) and its noise, the half-range of
+    the repeats over their median (0 for one run)."""
+    runs = [run_worker(engine, dim, n, steps, env, variant) for _ in range(repeat)]
+    for r in runs:
+        r["effective_step_s"] = r["step_s"] + (r["rebuild_s"] / interval if interval and "rebuild_s" in r else 0.0)
+    times = np.array([r["effective_step_s"] for r in runs])
+    row = dict(sorted(runs, key=lambda r: r["effective_step_s"])[len(runs) // 2])
+    row["effective_step_s"] = float(np.median(times))
+    row["step_s"] = float(np.median([r["step_s"] for r in runs]))
+    row["noise"] = float((times.max() - times.min()) / (2 * np.median(times)))
+    row["repeats_s"] = times.tolist()
+    row["ns_per_particle_step"] = 1e9 * row["effective_step_s"] / row["particles"]
+    return row
 
 
 def rebuild_interval(dim: int) -> float:
@@ -155,11 +217,74 @@ def scaling_exponent(n: list[float], t: list[float]) -> float:
     return float(np.polyfit(np.log(n), np.log(t), 1)[0])
 
 
+def pass_table(rows: list[dict], interval: float) -> list[str]:
+    """Where a step's time goes: ns per particle-step in each pass (columns: the sizes), the list
+    rebuild amortised over its interval, and the share of the largest size's step."""
+    names = list(dict.fromkeys(name for r in rows for name in r["breakdown_s"]))
+    names = [name for name in names if name != OTHER] + [OTHER]
+    last = rows[-1]
+    lines = [f"{'pass':>22} " + " ".join(f"{r['particles']:>10,}" for r in rows) + f" {'share':>6}"]
+    for name in [*names, "list rebuild"]:
+        per_step = [r["rebuild_s"] / interval if name == "list rebuild" else r["breakdown_s"].get(name, 0.0)
+                    for r in rows]
+        share = per_step[-1] / last["effective_step_s"]
+        lines.append(f"{name:>22} " + " ".join(f"{1e9 * t / r['particles']:>10.1f}" for t, r in zip(per_step, rows))
+                     + f" {100 * share:>5.1f}%")
+    return lines
+
+
+def figures(results: dict) -> dict[str, dict]:
+    """The figures a baseline holds and ``--against`` compares: each with its value, unit and noise."""
+    out = {}
+    for r in results["fast"]:
+        out[f"{results['dim']}-D fast, N = {r['requested']:g}: ns per particle-step"] = {
+            "value": r["ns_per_particle_step"], "unit": "ns", "noise": r["noise"]}
+    rem = results["remedies"]
+    for name, r in {"plain (flowing)": rem["plain"], **rem["variants"]}.items():
+        out[f"{results['dim']}-D {name}, N = {rem['requested']:g}: step"] = {
+            "value": 1e3 * r["step_s"], "unit": "ms", "noise": r["noise"]}
+    return out
+
+
+def compare(now: dict[str, dict], baseline: dict, log=print) -> list[str]:
+    """Print every figure beside the baseline's; returns the names of those that got slower by more
+    than the noise of both runs (and at least NOISE_FLOOR)."""
+    base = baseline["figures"]
+    slower = []
+    machine = baseline.get("machine") if isinstance(baseline.get("machine"), dict) else {}
+    log(f"against the baseline of {baseline.get('recorded', '?')} ({machine.get('cpu', '?')}, "
+        f"{machine.get('numba_threads', '?')} threads):")
+    log(f"{'figure':>52} {'baseline':>10} {'now':>10} {'change':>8} {'noise':>7}  verdict")
+    for name, fig in now.items():
+        old = base.get(name)
+        if not isinstance(old, dict) or not all(isinstance(old.get(k), (int, float)) for k in ("value", "noise")):
+            log(f"{name:>52} {'-':>10} {fig['value']:>10.3g} {'':>8} {'':>7}  not in the baseline")
+            continue
+        change = fig["value"] / old["value"] - 1 if old["value"] > 0 else math.inf
+        noise = max(NOISE_FLOOR, fig["noise"] + old["noise"])
+        verdict = "within noise" if abs(change) <= noise else ("SLOWER" if change > 0 else "faster")
+        if verdict == "SLOWER":
+            slower.append(name)
+        log(f"{name:>52} {old['value']:>10.3g} {fig['value']:>10.3g} {100 * change:>+7.1f}% {100 * noise:>6.1f}%  {verdict}")
+    return slower
+
+
+def load_baseline(path: str | Path) -> dict:
+    """A baseline written by ``--update-baseline``: a JSON object with a 'figures' object."""
+    baseline = read_json(path, "bench baseline")
+    if not isinstance(baseline.get("figures"), dict):
+        raise InputError(path, "a bench baseline holds a 'figures' object (sph bench --update-baseline writes one)")
+    return baseline
+
+
 def bench(dim: int = 2, sizes: tuple[float, ...] | None = None, threads: int | None = None,
-          steps: int = 10, out: str | Path | None = "reports", reference: bool = True,
+          steps: int = 10, out: str | Path | None = "reports", reference: bool = True, repeat: int = 1,
+          remedies_only: bool = False, against: str | Path | None = None, update_baseline: bool = False,
           log=print) -> dict:
-    """Run the benchmark; print a table and (with ``out``) write a run folder. Returns the figures."""
-    sizes = tuple(sizes or SIZES[dim])
+    """Run the benchmark; print its tables and (with ``out``) write a run folder. Returns the figures;
+    with ``against``, ``results["slower"]`` names the figures that got slower than the baseline's."""
+    sizes = tuple(sizes or ((1e5,) if remedies_only else SIZES[dim]))
+    baseline = load_baseline(against) if against is not None else None  # a bad file stops us before any run
     if out is not None:
         check_out(out)
     smallest, largest = particles_at(DX_RANGE[1], dim), particles_at(DX_RANGE[0], dim)
@@ -174,66 +299,85 @@ def bench(dim: int = 2, sizes: tuple[float, ...] | None = None, threads: int | N
     env = dict(os.environ)
     if threads:
         env["NUMBA_NUM_THREADS"] = str(threads)
-    results: dict = {"dim": dim, "sizes": list(sizes), "fast": [], "reference": []}
-    with tempfile.TemporaryDirectory() as cache:  # an empty Numba cache: the first run compiles
-        env_cold = dict(env, NUMBA_CACHE_DIR=cache)
-        cold = run_worker("fast", dim, sizes[0], 1, env_cold)
-        warm = run_worker("fast", dim, sizes[0], 1, env_cold)
-    results["compile_s"] = cold["first_step_s"]
-    results["cached_start_to_first_step_s"] = warm["start_to_first_step_s"]
-    log(f"compile (empty cache): {cold['first_step_s']:.1f} s; cached run, process start to first "
-        f"step done: {warm['start_to_first_step_s']:.2f} s")
+    results: dict = {"dim": dim, "sizes": list(sizes), "repeat": repeat, "fast": [], "reference": []}
+    if not remedies_only:
+        with tempfile.TemporaryDirectory() as cache:  # an empty Numba cache: the first run compiles
+            env_cold = dict(env, NUMBA_CACHE_DIR=cache)
+            cold = run_worker("fast", dim, sizes[0], 1, env_cold)
+            warm = run_worker("fast", dim, sizes[0], 1, env_cold)
+        results["compile_s"] = cold["first_step_s"]
+        results["cached_start_to_first_step_s"] = warm["start_to_first_step_s"]
+        log(f"compile (empty cache, N = {cold['particles']:,}): {cold['first_step_s']:.1f} s; cached run, process "
+            f"start to first step done: {warm['start_to_first_step_s']:.2f} s")
     interval = rebuild_interval(dim)
     results["rebuild_interval_steps"] = interval
     log(f"neighbour-list rebuild every {interval:.1f} steps (mean over a full dam break)")
-    log(f"{'engine':>9} {'N':>9} {'ns/step/particle':>17} {'incl. rebuild':>14} {'pairs/s':>10} "
-        f"{'peak MB':>8} {'B/particle':>10}")
-    for n in sizes:
-        r = run_worker("fast", dim, n, steps, env)
-        r["effective_step_s"] = r["step_s"] + r["rebuild_s"] / interval
-        r["ns_per_particle_step"] = 1e9 * r["effective_step_s"] / r["particles"]
-        r["ns_per_particle_step_no_rebuild"] = 1e9 * r["step_s"] / r["particles"]
-        r["pairs_per_second"] = r["pairs"] / r["effective_step_s"]
-        results["fast"].append(r)
-        log(f"{'fast':>9} {r['particles']:>9,} {r['ns_per_particle_step_no_rebuild']:>17.0f} "
-            f"{r['ns_per_particle_step']:>14.0f} {r['pairs_per_second']:>10.2e} "
-            f"{r['peak_rss_bytes'] / 2**20:>8.0f} {r['peak_rss_bytes'] / r['particles']:>10.0f}")
-    if reference:
+    if not remedies_only:
+        log(f"{'engine':>9} {'N':>9} {'ns/step/particle':>17} {'incl. rebuild':>14} {'noise':>6} {'pairs/s':>10} "
+            f"{'peak MB':>8} {'B/particle':>10}")
+        for n in sizes:
+            r = measure("fast", dim, n, steps, env, repeat=repeat, interval=interval)
+            r["requested"] = n
+            r["ns_per_particle_step_no_rebuild"] = 1e9 * r["step_s"] / r["particles"]
+            r["pairs_per_second"] = r["pairs"] / r["effective_step_s"]
+            results["fast"].append(r)
+            log(f"{'fast':>9} {r['particles']:>9,} {r['ns_per_particle_step_no_rebuild']:>17.0f} "
+                f"{r['ns_per_particle_step']:>14.0f} {100 * r['noise']:>5.1f}% {r['pairs_per_second']:>10.2e} "
+                f"{r['peak_rss_bytes'] / 2**20:>8.0f} {r['peak_rss_bytes'] / r['particles']:>10.0f}")
+        log("where the time goes (ns per particle-step; share of the largest size's step, rebuild included):")
+        for line in pass_table(results["fast"], interval):
+            log(line)
+    if reference and not remedies_only:
         results["speedup"] = {}
         for n in REFERENCE_SIZES:
-            ref = run_worker("reference", dim, n, 3, env)
-            fast = run_worker("fast", dim, n, steps, env)
-            ref["effective_step_s"] = ref["step_s"]
-            fast["effective_step_s"] = fast["step_s"] + fast["rebuild_s"] / interval
-            for r in (ref, fast):
-                r["ns_per_particle_step"] = 1e9 * r["effective_step_s"] / r["particles"]
+            ref = measure("reference", dim, n, 3, env)
+            fast = measure("fast", dim, n, steps, env, interval=interval)
             results["reference"].append(ref)
             results.setdefault("fast_small", []).append(fast)
             results["speedup"][ref["particles"]] = ref["effective_step_s"] / fast["effective_step_s"]
             log(f"{'reference':>9} {ref['particles']:>9,} {ref['ns_per_particle_step']:>17.0f}   "
                 f"fast {fast['ns_per_particle_step']:.0f}: {results['speedup'][ref['particles']]:.0f} x faster")
     n_effects = min(sizes, key=lambda n: abs(math.log(n / 1e5)))
-    effects = {v: run_worker("fast", dim, n_effects, 2 * steps, env, v) for v in VARIANTS[1:]}
-    results["effects"] = {"particles": effects["no_viscosity"]["particles"],
-                          "no_viscosity_step_s": effects["no_viscosity"]["step_s"],
-                          "zero_viscosity_step_s": effects["zero_viscosity"]["step_s"],
-                          "saving": 1 - effects["no_viscosity"]["step_s"] / effects["zero_viscosity"]["step_s"]}
-    log(f"N = {results['effects']['particles']:,}: no viscosity effect {1e3 * effects['no_viscosity']['step_s']:.2f} ms "
-        f"per step, the effect with alpha = 0 {1e3 * effects['zero_viscosity']['step_s']:.2f} ms: "
-        f"{100 * results['effects']['saving']:.0f} % saved")
-    flowing = run_worker("fast", dim, n_effects, 2 * steps, env, "flowing")["step_s"]
-    results["remedies"] = {"particles": effects["no_viscosity"]["particles"], "plain_step_s": flowing}
+    if not remedies_only:
+        effects = {v: run_worker("fast", dim, n_effects, 2 * steps, env, v) for v in ("no_viscosity", "zero_viscosity")}
+        results["effects"] = {"particles": effects["no_viscosity"]["particles"],
+                              "no_viscosity_step_s": effects["no_viscosity"]["step_s"],
+                              "zero_viscosity_step_s": effects["zero_viscosity"]["step_s"],
+                              "saving": 1 - effects["no_viscosity"]["step_s"] / effects["zero_viscosity"]["step_s"]}
+        log(f"N = {results['effects']['particles']:,}: no viscosity effect {1e3 * effects['no_viscosity']['step_s']:.2f} ms "
+            f"per step, the effect with alpha = 0 {1e3 * effects['zero_viscosity']['step_s']:.2f} ms: "
+            f"{100 * results['effects']['saving']:.0f} % saved")
+    flowing = measure("fast", dim, n_effects, 2 * steps, env, "flowing", repeat=repeat)
+    results["remedies"] = {"particles": flowing["particles"], "requested": n_effects, "variants": {},
+                           "plain": {k: flowing[k] for k in ("step_s", "noise", "breakdown_s")}}
+    log(f"remedies at N = {flowing['particles']:,} (steps without rebuilds; the plain method {1e3 * flowing['step_s']:.2f} ms, "
+        f"noise {100 * flowing['noise']:.1f} %):")
     for name in REMEDIES:
-        step = run_worker("fast", dim, n_effects, 2 * steps, env, name)["step_s"]
-        results["remedies"][name] = {"step_s": step, "overhead": step / flowing - 1}
-        log(f"  remedy {name:22} {1e3 * step:.2f} ms per step: {100 * (step / flowing - 1):+.0f} % over the plain "
-            f"method ({1e3 * flowing:.2f} ms)")
+        r = measure("fast", dim, n_effects, 2 * steps, env, name, repeat=repeat)
+        extra = {k: t - flowing["breakdown_s"].get(k, 0.0) for k, t in r["breakdown_s"].items()}
+        where = ", ".join(f"{k} {1e3 * t:+.2f}" for k, t in sorted(extra.items(), key=lambda kv: -abs(kv[1]))[:3])
+        results["remedies"]["variants"][name] = {"step_s": r["step_s"], "overhead": r["step_s"] / flowing["step_s"] - 1,
+                                                 "noise": r["noise"], "breakdown_s": r["breakdown_s"]}
+        log(f"  {name:22} {1e3 * r['step_s']:.2f} ms per step: {100 * (r['step_s'] / flowing['step_s'] - 1):+.0f} % "
+            f"(ms: {where})")
     big = [r for r in results["fast"] if r["particles"] >= 0.9e4]
     if len(big) >= 2:
         results["scaling_exponent"] = scaling_exponent([r["particles"] for r in big],
                                                        [r["effective_step_s"] for r in big])
         log(f"scaling exponent of time per step against N ({big[0]['particles']:,} to "
             f"{big[-1]['particles']:,}): {results['scaling_exponent']:.3f}")
+    results["figures"] = figures(results)
+    if baseline is not None:
+        results["slower"] = compare(results["figures"], baseline, log)
+        log(f"{len(results['slower'])} figure(s) slower than the baseline by more than their noise"
+            + (": " + "; ".join(results["slower"]) if results["slower"] else ""))
+    if update_baseline:
+        record = {"recorded": time.strftime("%Y-%m-%d"), "machine": environment(),
+                  "options": {"dim": dim, "sizes": list(sizes), "threads": threads, "steps": steps, "repeat": repeat,
+                              "remedies_only": remedies_only},
+                  "figures": results["figures"]}
+        write_json(BASELINE, record)
+        log(f"baseline written: {BASELINE}")
     if out is not None:
         folder = write_report(results, out)
         log(f"report: {folder / 'report.md'}")
@@ -242,54 +386,61 @@ def bench(dim: int = 2, sizes: tuple[float, ...] | None = None, threads: int | N
 
 
 def write_report(results: dict, out: str | Path) -> Path:
-    """A run folder with report.md, metrics.json and the log-log plot of both engines."""
-    plt = pyplot()
-
-
+    """A run folder with report.md, metrics.json and (with sizes timed) the log-log plot of both engines."""
     folder = new_run_folder(out, f"bench_{results['dim']}d")
-    fig, ax = plt.subplots(figsize=(6, 4.5))
-    for key, label, style in (("fast", "fast (incl. rebuilds)", "o-"), ("reference", "reference", "s-")):
-        rows = results.get(key) or []
-        if rows:
-            ax.loglog([r["particles"] for r in rows], [r["effective_step_s"] for r in rows], style, label=label)
+    lines = [f"# Benchmark: dam break {results['dim']}-D\n",
+             "Wendland C2, h/dx = 1.3, gravity + pressure + artificial viscosity + Adami walls; medians "
+             f"of warm steps after compilation, each size in its own process ({results['repeat']} run(s) each; "
+             "noise: half the range of the runs' medians over their median).\n",
+             f"- neighbour-list rebuild every {results['rebuild_interval_steps']:.1f} steps (full small dam break)"]
     if results["fast"]:
+        plt = pyplot()
+        fig, ax = plt.subplots(figsize=(6, 4.5))
+        for key, label, style in (("fast", "fast (incl. rebuilds)", "o-"), ("reference", "reference", "s-")):
+            rows = results.get(key) or []
+            if rows:
+                ax.loglog([r["particles"] for r in rows], [r["effective_step_s"] for r in rows], style, label=label)
         n0, t0 = results["fast"][0]["particles"], results["fast"][0]["effective_step_s"]
         ns = np.array([n0, results["fast"][-1]["particles"]])
         ax.loglog(ns, t0 * ns / n0, "k:", label="O(N)")
-    ax.set(xlabel="particles N", ylabel="wall time per step [s]",
-           title=f"dam break {results['dim']}-D, {results['fast'][0]['threads']} threads")
-    ax.legend()
-    fig.tight_layout()
-    with atomic_path(folder / "figures" / "scaling.png") as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
-    lines = [f"# Benchmark: dam break {results['dim']}-D\n",
-             "Wendland C2, h/dx = 1.3, gravity + pressure + artificial viscosity + Adami walls; medians "
-             "of warm steps after compilation, each size in its own process.\n",
-             f"- compile with an empty cache: {results['compile_s']:.1f} s; a cached run reaches its first "
-             f"step {results['cached_start_to_first_step_s']:.2f} s after the process starts",
-             f"- neighbour-list rebuild every {results['rebuild_interval_steps']:.1f} steps (full small dam break)",
-             f"- scaling exponent of time per step against N: {results.get('scaling_exponent', float('nan')):.3f}",
-             f"- effects: at N = {results['effects']['particles']:,} a step without the viscosity effect takes "
-             f"{1e3 * results['effects']['no_viscosity_step_s']:.2f} ms, with it and alpha = 0 "
-             f"{1e3 * results['effects']['zero_viscosity_step_s']:.2f} ms ({100 * results['effects']['saving']:.0f} % saved; "
-             "rebuilds excluded)\n",
-             f"- remedies at N = {results['remedies']['particles']:,} (steps without rebuilds, against the plain step "
-             f"of {1e3 * results['remedies']['plain_step_s']:.2f} ms): " + "; ".join(
-                 f"{name} {100 * r['overhead']:+.0f} %" for name, r in results["remedies"].items()
-                 if isinstance(r, dict)) + "\n",
-             "| N | ns per particle-step | without rebuilds | pair interactions/s | peak memory [MB] | bytes/particle |",
-             "|---|---|---|---|---|---|"]
-    for r in results["fast"]:
-        lines.append(f"| {r['particles']:,} | {r['ns_per_particle_step']:.0f} | "
-                     f"{r['ns_per_particle_step_no_rebuild']:.0f} | {r['pairs_per_second']:.3g} | "
-                     f"{r['peak_rss_bytes'] / 2**20:.0f} | {r['peak_rss_bytes'] / r['particles']:.0f} |")
+        ax.set(xlabel="particles N", ylabel="wall time per step [s]",
+               title=f"dam break {results['dim']}-D, {results['fast'][0]['threads']} threads")
+        ax.legend()
+        fig.tight_layout()
+        with atomic_path(folder / "figures" / "scaling.png") as tmp:
+            fig.savefig(tmp, dpi=110, format="png")
+        plt.close(fig)
+        lines += [f"- compile with an empty cache: {results['compile_s']:.1f} s; a cached run reaches its first "
+                  f"step {results['cached_start_to_first_step_s']:.2f} s after the process starts",
+                  f"- scaling exponent of time per step against N: {results.get('scaling_exponent', float('nan')):.3f}",
+                  f"- effects: at N = {results['effects']['particles']:,} a step without the viscosity effect takes "
+                  f"{1e3 * results['effects']['no_viscosity_step_s']:.2f} ms, with it and alpha = 0 "
+                  f"{1e3 * results['effects']['zero_viscosity_step_s']:.2f} ms ({100 * results['effects']['saving']:.0f} % "
+                  "saved; rebuilds excluded)\n",
+                  "| N | ns per particle-step | without rebuilds | noise | pair interactions/s | peak memory [MB] | bytes/particle |",
+                  "|---|---|---|---|---|---|---|"]
+        for r in results["fast"]:
+            lines.append(f"| {r['particles']:,} | {r['ns_per_particle_step']:.0f} | "
+                         f"{r['ns_per_particle_step_no_rebuild']:.0f} | {100 * r['noise']:.1f} % | {r['pairs_per_second']:.3g} | "
+                         f"{r['peak_rss_bytes'] / 2**20:.0f} | {r['peak_rss_bytes'] / r['particles']:.0f} |")
+        lines += ["\nWhere the time goes (ns per particle-step):\n", "```", *pass_table(results["fast"],
+                  results["rebuild_interval_steps"]), "```"]
     if results.get("speedup"):
         lines += ["\n| N | reference ns/particle-step | fast ns/particle-step | fast / reference |", "|---|---|---|---|"]
         for ref, fast in zip(results["reference"], results["fast_small"]):
             lines.append(f"| {ref['particles']:,} | {ref['ns_per_particle_step']:.0f} | "
                          f"{fast['ns_per_particle_step']:.0f} | {results['speedup'][ref['particles']]:.0f} x |")
-    lines += ["\n![scaling](figures/scaling.png)\n"]
+    rem = results["remedies"]
+    lines += [f"\nRemedies at N = {rem['particles']:,} (steps without rebuilds, against the plain step of "
+              f"{1e3 * rem['plain']['step_s']:.2f} ms):\n", "| remedy | ms per step | over the plain step | noise |",
+              "|---|---|---|---|"]
+    lines += [f"| {name} | {1e3 * r['step_s']:.2f} | {100 * r['overhead']:+.0f} % | {100 * r['noise']:.1f} % |"
+              for name, r in rem["variants"].items()]
+    if results["fast"]:
+        lines += ["\n![scaling](figures/scaling.png)\n"]
+    if "slower" in results:
+        lines += [f"\nAgainst the baseline: {len(results['slower'])} figure(s) slower by more than their noise"
+                  + ("".join(f"\n- {name}" for name in results["slower"]) if results["slower"] else ".")]
     write_text(folder / "report.md", "\n".join(lines) + "\n")
     write_json(folder / "metrics.json", dict(results, environment=environment()))
     return folder

@@ -1,0 +1,83 @@
+"""``sph bench``: the per-pass breakdown, the baseline comparison and its refusals (no timing is
+asserted: the figures are printed, these machines are too noisy to test them)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from sph.core.files import InputError
+from sph.verification import bench as B
+
+
+def test_the_breakdown_names_every_pass_a_plain_dam_break_step_runs(tmp_path):
+    row = B.worker("fast", 2, 2500, 2, "flowing")
+    parts = row["breakdown_s"]
+    assert {"density", "pressure", "walls", "per_particle", "forces", B.OTHER} <= set(parts)
+    assert all(t >= 0.0 for t in parts.values())
+    assert "list rebuild" not in parts  # priced apart, as rebuild_s over the interval
+    assert row["rebuild_s"] > 0.0
+
+
+def test_a_remedy_shows_its_own_pass_in_the_breakdown():
+    parts = B.worker("fast", 2, 2500, 2, "kernel_correction")["breakdown_s"]
+    assert "correction" in parts and parts["correction"] > 0.0
+
+
+def test_the_pass_table_has_a_row_per_pass_and_the_rebuild():
+    row = {"particles": 1000, "effective_step_s": 1e-3, "rebuild_s": 2e-3,
+           "breakdown_s": {"forces": 5e-4, "density": 3e-4, B.OTHER: 1e-4}}
+    lines = B.pass_table([row], interval=10.0)
+    names = [line.split()[0] for line in lines[1:]]
+    assert names == ["forces", "density", B.OTHER, "list"]  # "list rebuild"
+    assert lines[1].split()[1] == "500.0" and lines[1].endswith("50.0%")  # 5e-4 s / 1000 particles; of 1e-3 s
+    assert lines[-1].split()[2] == "200.0"  # 2e-3 s / 10 steps / 1000 particles
+
+
+def _figure(value, noise):
+    return {"value": value, "unit": "ns", "noise": noise}
+
+
+def test_a_figure_counts_as_moved_only_beyond_the_noise_of_both_runs():
+    base = {"figures": {"a": _figure(100.0, 0.02), "b": _figure(100.0, 0.02), "c": _figure(100.0, 0.0),
+                        "d": _figure(100.0, 0.05)}}
+    now = {"a": _figure(103.0, 0.02),   # +3 %, noise 4 %: within
+           "b": _figure(110.0, 0.02),   # +10 %: slower
+           "c": _figure(101.5, 0.0),    # +1.5 %, under the 2 % floor: within
+           "d": _figure(80.0, 0.05),    # -20 %: faster, never reported as a slowdown
+           "e": _figure(50.0, 0.01)}    # not in the baseline
+    printed = []
+    assert B.compare(now, base, printed.append) == ["b"]
+    verdicts = {line.split()[0]: line.split()[-1] for line in printed[2:]}
+    assert verdicts == {"a": "noise", "b": "SLOWER", "c": "noise", "d": "faster", "e": "baseline"}
+
+
+@pytest.mark.parametrize("text", ["", "[1, 2]", "{\"figures\": 3}", "{not json"])
+def test_a_damaged_baseline_is_refused(tmp_path, text):
+    path = tmp_path / "baseline.json"
+    path.write_text(text)
+    with pytest.raises(InputError):
+        B.compare({"a": _figure(1.0, 0.0)}, B.load_baseline(path))
+
+
+def test_the_command_refuses_a_damaged_baseline_in_one_line_before_any_run(tmp_path):
+    path = tmp_path / "baseline.json"
+    path.write_text("{\"figures\": [1, 2]}")
+    done = subprocess.run([sys.executable, "-m", "sph.entry", "bench", "--against", str(path), "--sizes", "1e4",
+                           "--out", str(tmp_path)], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2, done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and str(path) in lines[0] and "figures" in lines[0], done.stderr
+    assert not any(tmp_path.glob("*bench*"))
+
+
+def test_the_committed_baseline_holds_each_figure_with_its_noise():
+    baseline = json.loads(B.BASELINE.read_text())
+    figures = baseline["figures"]
+    assert any("N = 1e+06" in name for name in figures) and any("particle_shifting" in name for name in figures)
+    for name, fig in figures.items():
+        assert fig["value"] > 0 and 0 <= fig["noise"] < 1 and fig["unit"] in ("ns", "ms"), name
+    assert baseline["options"]["repeat"] >= 3
