@@ -106,7 +106,7 @@ def parser() -> argparse.ArgumentParser:
     bench.add_argument("--steps", type=options.steps, default=10, help="warm steps timed per size (median)")
     bench.add_argument("--no-reference", action="store_true", help="skip the reference engine")
     bench.add_argument("--remedies", action="store_true",
-                       help="only each remedy's cost over the plain step and where it goes (at --sizes, default 1e5)")
+                       help="only each remedy's cost over the plain step and where it goes (at one --sizes N, default 1e5)")
     bench.add_argument("--repeat", type=options.whole(1, 20), default=1,
                        help="runs per size, in fresh processes: their spread is each figure's noise (default 1)")
     bench.add_argument("--against", metavar="FILE", default=None,

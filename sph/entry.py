@@ -32,7 +32,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         from sph.cli import main as cli_main  # the heavy imports, under the handler above
     finally:
-        signal.signal(signal.SIGINT, previous)
+        signal.signal(signal.SIGINT, previous if previous is not None else signal.SIG_DFL)
     try:
         return cli_main(argv)
     except KeyboardInterrupt:

@@ -81,3 +81,24 @@ def test_the_committed_baseline_holds_each_figure_with_its_noise():
     for name, fig in figures.items():
         assert fig["value"] > 0 and 0 <= fig["noise"] < 1 and fig["unit"] in ("ns", "ms"), name
     assert baseline["options"]["repeat"] >= 3
+
+
+def test_a_baseline_value_that_cannot_be_compared_is_said_so_not_divided_by():
+    printed = []
+    base = {"figures": {"a": _figure(0.0, 0.0), "b": _figure(float("nan"), 0.0)}}
+    assert B.compare({"a": _figure(1.0, 0.0), "b": _figure(1.0, 0.0)}, base, printed.append) == []
+    assert all(line.endswith("baseline value unusable") for line in printed[2:])
+
+
+@pytest.mark.parametrize("options, fragment", [
+    (["--update-baseline", "--repeat", "1"], "--repeat 3"),
+    (["--update-baseline", "--remedies", "--repeat", "3"], "--remedies"),
+    (["--remedies", "--sizes", "1e4", "1e5"], "one size"),
+])
+def test_a_partial_baseline_or_an_ambiguous_size_is_refused_before_any_run(tmp_path, options, fragment):
+    done = subprocess.run([sys.executable, "-m", "sph.entry", "bench", *options, "--out", str(tmp_path)],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2, done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and fragment in lines[0], done.stderr
+    assert not any(tmp_path.glob("*bench*"))

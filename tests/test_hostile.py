@@ -215,6 +215,10 @@ def test_corrupt_checkpoints_are_refused_long(run_folder, data):
     (lambda a: {**a, "t": np.array(1e9)}, "t_end"),
     (lambda a: {**a, "driver": np.array("[1, 2]")}, "driver"),
     (lambda a: {**a, "driver": np.array(json.dumps({**json.loads(str(a["driver"])), "engine": "gpu"}))}, "engine"),
+    (lambda a: {**a, "driver": np.array(json.dumps({**json.loads(str(a["driver"])), "engine_time": "x"}))},
+     "engine_time"),
+    (lambda a: {**a, "driver": np.array(json.dumps({**json.loads(str(a["driver"])), "first_steps": -1.0}))},
+     "first_steps"),
     (lambda a: {**a, "m": -a["m"]}, "mass"),
     (lambda a: {**a, "engine_extra": a["x"][:3]}, "engine_extra"),
 ])

@@ -246,7 +246,7 @@ def figures(results: dict) -> dict[str, dict]:
     return out
 
 
-def compare(now: dict[str, dict], baseline: dict, log=print) -> list[str]:
+def compare(now: dict[str, dict], baseline: dict, log=print, threads: int | None = None) -> list[str]:
     """Print every figure beside the baseline's; returns the names of those that got slower by more
     than the noise of both runs (and at least NOISE_FLOOR)."""
     base = baseline["figures"]
@@ -254,13 +254,18 @@ def compare(now: dict[str, dict], baseline: dict, log=print) -> list[str]:
     machine = baseline.get("machine") if isinstance(baseline.get("machine"), dict) else {}
     log(f"against the baseline of {baseline.get('recorded', '?')} ({machine.get('cpu', '?')}, "
         f"{machine.get('numba_threads', '?')} threads):")
+    if threads is not None and machine.get("numba_threads") not in (None, threads):
+        log(f"note: this run used {threads} threads, the baseline {machine['numba_threads']}: the figures differ for that")
     log(f"{'figure':>52} {'baseline':>10} {'now':>10} {'change':>8} {'noise':>7}  verdict")
     for name, fig in now.items():
         old = base.get(name)
         if not isinstance(old, dict) or not all(isinstance(old.get(k), (int, float)) for k in ("value", "noise")):
             log(f"{name:>52} {'-':>10} {fig['value']:>10.3g} {'':>8} {'':>7}  not in the baseline")
             continue
-        change = fig["value"] / old["value"] - 1 if old["value"] > 0 else math.inf
+        if not (math.isfinite(old["value"]) and old["value"] > 0):
+            log(f"{name:>52} {old['value']!r:>10} {fig['value']:>10.3g} {'':>8} {'':>7}  baseline value unusable")
+            continue
+        change = fig["value"] / old["value"] - 1
         noise = max(NOISE_FLOOR, fig["noise"] + old["noise"])
         verdict = "within noise" if abs(change) <= noise else ("SLOWER" if change > 0 else "faster")
         if verdict == "SLOWER":
@@ -284,6 +289,11 @@ def bench(dim: int = 2, sizes: tuple[float, ...] | None = None, threads: int | N
     """Run the benchmark; print its tables and (with ``out``) write a run folder. Returns the figures;
     with ``against``, ``results["slower"]`` names the figures that got slower than the baseline's."""
     sizes = tuple(sizes or ((1e5,) if remedies_only else SIZES[dim]))
+    if remedies_only and len(sizes) != 1:
+        raise SceneError("--sizes", f"--remedies times one size, got {len(sizes)}")
+    if update_baseline and (remedies_only or repeat < 3):
+        raise SceneError("--update-baseline", "a baseline holds every figure with its noise: run it without "
+                         "--remedies and with --repeat 3 or more")
     baseline = load_baseline(against) if against is not None else None  # a bad file stops us before any run
     if out is not None:
         check_out(out)
@@ -368,11 +378,15 @@ def bench(dim: int = 2, sizes: tuple[float, ...] | None = None, threads: int | N
             f"{big[-1]['particles']:,}): {results['scaling_exponent']:.3f}")
     results["figures"] = figures(results)
     if baseline is not None:
-        results["slower"] = compare(results["figures"], baseline, log)
+        workers = [r["threads"] for r in results["fast"]] or [threads]
+        results["slower"] = compare(results["figures"], baseline, log, threads=workers[0])
+        if repeat == 1:
+            log("note: with --repeat 1 this run's noise is not measured (0); only the baseline's counts")
         log(f"{len(results['slower'])} figure(s) slower than the baseline by more than their noise"
             + (": " + "; ".join(results["slower"]) if results["slower"] else ""))
     if update_baseline:
-        record = {"recorded": time.strftime("%Y-%m-%d"), "machine": environment(),
+        record = {"recorded": time.strftime("%Y-%m-%d"),
+                  "machine": dict(environment(), numba_threads=results["fast"][0]["threads"]),
                   "options": {"dim": dim, "sizes": list(sizes), "threads": threads, "steps": steps, "repeat": repeat,
                               "remedies_only": remedies_only},
                   "figures": results["figures"]}

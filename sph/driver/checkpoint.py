@@ -44,6 +44,7 @@ LAYOUT = {
 }
 DRIVER_KEYS = {"engine": str, "next_output": float, "dt_first": (float, type(None)), "wall_time": float,
                "records": list}
+TIMING_KEYS = ("engine_time", "first_steps")  # seconds, checked when present (older checkpoints lack them)
 
 
 @dataclass
@@ -154,6 +155,10 @@ def _driver(path: Path, text: np.ndarray, state: State) -> dict:
             value = driver[key] = float(value)
         if not isinstance(value, kind) or (isinstance(value, float) and not math.isfinite(value)):
             raise InputError(path, f"driver state: {key} is missing or wrong ({value!r})", "driver")
+    for key in TIMING_KEYS:
+        value = driver.get(key, 0.0)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value >= 0):
+            raise InputError(path, f"driver state: {key} is wrong ({value!r})", "driver")
     if driver["engine"] not in ENGINES:
         raise InputError(path, f"driver state: unknown engine {driver['engine']!r}", "driver")
     if not driver["records"] or not all(isinstance(r, dict) and isinstance(r.get("t"), (int, float))

@@ -139,6 +139,7 @@ def resume(folder: str | Path, t_end: float | None = None, progress: bool = Fals
         run.next_output = cp.driver["next_output"]
         run.dt_first = cp.driver["dt_first"]
         run.wall_before = cp.driver["wall_time"]
+        run.timed = "engine_time" in cp.driver
         run.engine_time = float(cp.driver.get("engine_time", 0.0))
         run.first_before = float(cp.driver.get("first_steps", 0.0))
         run.checkpointed = cp.state.step
@@ -201,6 +202,7 @@ class Run:
         self.engine_time = 0.0      # wall time inside the engine's steps (the rest is the driver's)
         self.first_step = 0.0       # this process's first engine step (compilation or the cache load)
         self.first_before = 0.0     # the first steps of the processes before a resume
+        self.timed = True           # engine_time covers the whole run (not so for an older checkpoint)
         self.checkpointed: int | None = None  # step of the last checkpoint written
         self.good: State | None = None        # the state before the current step (the watchdog's)
         self.probes = Probes(scene)           # [[output.probe]]: sample times and series
@@ -359,7 +361,7 @@ class Run:
         # over the engine's step time; this process's first step (compilation) counts for neither
         first = self.first_before + self.first_step
         engine = self.engine_time - first
-        if engine > 0:
+        if engine > 0 and self.timed:
             result.summary.update(engine_step_s=engine, driver_s=wall - self.engine_time,
                                   driver_share=(wall - self.engine_time) / engine)
         result.summary["energy_budget"] = budget_summary(self.records)
