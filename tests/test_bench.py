@@ -14,7 +14,7 @@ from sph.verification import bench as B
 
 
 def test_the_breakdown_names_every_pass_a_plain_dam_break_step_runs(tmp_path):
-    row = B.worker("fast", 2, 2500, 2, "flowing")
+    row = B.worker("fast", 2, 1500, 2, "flowing")
     parts = row["breakdown_s"]
     assert {"density", "pressure", "walls", "per_particle", "forces", B.OTHER} <= set(parts)
     assert all(t >= 0.0 for t in parts.values())
@@ -23,7 +23,7 @@ def test_the_breakdown_names_every_pass_a_plain_dam_break_step_runs(tmp_path):
 
 
 def test_a_remedy_shows_its_own_pass_in_the_breakdown():
-    parts = B.worker("fast", 2, 2500, 2, "kernel_correction")["breakdown_s"]
+    parts = B.worker("fast", 2, 1500, 2, "kernel_correction")["breakdown_s"]
     assert "correction" in parts and parts["correction"] > 0.0
 
 
