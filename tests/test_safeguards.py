@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import errno
 import json
+import math
 import os
 import shutil
 import signal
@@ -18,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scene_files import TINY, write_scene
 
 import sph.core.scene
@@ -379,3 +382,15 @@ def test_a_signal_before_the_first_step_leaves_a_resumable_folder_that_says_so(t
     assert json.loads((folder / "metrics.json").read_text())["summary"]["status"] == "interrupted"
     monkeypatch.undo()
     assert resume(folder).status == "complete"
+
+
+@settings(max_examples=300, deadline=None)
+@given(values=st.lists(st.floats(allow_infinity=True) | st.just(-0.0), max_size=6), data=st.data())
+def test_masked_max_is_the_masked_reduction(values, data):
+    """The watchdog's and the time step's shortcut (the maximum of all first) gives NumPy's masked max."""
+    from sph.core.state import masked_max
+
+    v = np.array(values, dtype=float)
+    where = np.array(data.draw(st.lists(st.booleans(), min_size=len(v), max_size=len(v))), dtype=bool)
+    old, new = float(np.max(v, where=where, initial=0.0)), masked_max(v, where)
+    assert (math.isnan(old) and math.isnan(new)) or old == new

@@ -89,14 +89,21 @@ class State:
             setattr(self, name, gather(array, order) if gather is not None else array[order])
 
 
+def masked_max(values: np.ndarray, where: np.ndarray) -> float:
+    """max of ``values`` where ``where`` holds, 0 if none. The largest of all is the answer when
+    ``where`` holds there, which is the common case and costs a fraction of the masked reduction
+    (a NaN is the largest of all: it is returned when ``where`` holds at it, as the masked max would)."""
+    if len(values):
+        top = int(np.argmax(values))
+        if where[top]:
+            value = float(values[top])
+            return 0.0 if value < 0.0 else value  # the masked reduction starts from 0 (NaN stays NaN)
+    return float(np.max(values, where=where, initial=0.0))
+
+
 def max_norm(vectors: np.ndarray, where: np.ndarray) -> float:
-    """max |vectors_i| over the rows where ``where`` holds, 0 if none (no copies of the (N, d) array).
-    The largest row of all is the answer when ``where`` holds there (a masked reduction costs more)."""
-    squares = np.einsum("ij,ij->i", vectors, vectors)
-    top = int(np.argmax(squares)) if len(squares) else 0
-    if len(squares) and where[top]:
-        return math.sqrt(float(squares[top]))
-    return math.sqrt(float(np.max(squares, where=where, initial=0.0)))
+    """max |vectors_i| over the rows where ``where`` holds, 0 if none (no copies of the (N, d) array)."""
+    return math.sqrt(masked_max(np.einsum("ij,ij->i", vectors, vectors), where))
 
 
 def lattice_shape(lower: tuple[float, ...], upper: tuple[float, ...], dx: float) -> tuple[int, ...]:

@@ -30,7 +30,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from sph.core.scene import Scene
-from sph.core.state import State, wall_layers
+from sph.core.state import State, masked_max, wall_layers
 from sph.core.timestep import stable_dt
 
 SPEED_LIMIT = 1.0      # in units of c0
@@ -101,8 +101,7 @@ def check_state(scene: Scene, state: State, rho: np.ndarray | None) -> Failure |
                             f"max |v| = {v_max:.3g} m/s exceeds {SPEED_LIMIT:g} c0 = {limit:.3g} m/s")
     if rho is not None and scene.effects.pressure is not None:
         rho0 = scene.fluid.rho0
-        top = int(np.argmax(rho)) if len(rho) else 0  # the largest of all is the fluid's if a fluid particle holds it
-        rho_max = float(rho[top]) if len(rho) and fluid[top] else float(np.max(rho, where=fluid, initial=0.0))
+        rho_max = masked_max(rho, fluid)
         if not rho_max <= DENSITY_LIMIT * rho0:  # also catches NaN
             ratio = np.where(fluid, rho, 0.0) / rho0
             return _failure(state, ~(ratio <= DENSITY_LIMIT) & fluid,
