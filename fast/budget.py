@@ -28,8 +28,9 @@ def power_sums(m, is_wall, a_k, v, a):
 
 @loop
 def fluid_work(m, is_wall, dr, g):
-    """sum_i m_i dr_i . g over the fluid particles: gravity's work along a displacement, which the
-    particle shift books (the same sum as sph/core/budget.py's fluid_dot, without its masked copies)."""
+    """sum_i m_i dr_i . g over the fluid particles (g: 3 entries, the first d used): gravity's work along
+    a displacement (the particle shift's) or its power along v and a (the gravity a ramp holds back); the
+    same sum as sph/core/budget.py's fluid_dot, without its masked copies."""
     total = 0.0
     for i in prange(len(m)):
         s = 0.0

@@ -13,7 +13,7 @@ from dataclasses import replace
 import numpy as np
 from numba import prange
 
-from sph.core.budget import WorkBook, fluid_dot, scene_work_terms
+from sph.core.budget import WorkBook, scene_work_terms
 from sph.core.protocol import Evaluation
 from sph.core.scene import Scene
 from sph.core.state import State, ball_count, state_bytes
@@ -214,10 +214,10 @@ class FastEngine:
             zeta = velocity_damping_rate(state.t, self.damping.rate, self.damping.duration) if self.damping else 0.0
             vv, va = power_sums(state.m, state.is_wall, state.v, state.v, a)
             power, drift = -zeta * vv, -zeta * va
-            held_back = (gravity_ramp(state.t, self.ramp) - 1.0) * self.g[:state.dim]
+            held_back = (gravity_ramp(state.t, self.ramp) - 1.0) * self.g
             if np.any(held_back):
-                power += fluid_dot(state.m, state.fluid, np.broadcast_to(held_back, a.shape), state.v)
-                drift += fluid_dot(state.m, state.fluid, np.broadcast_to(held_back, a.shape), a)
+                power += fluid_work(state.m, state.is_wall, state.v, held_back)
+                drift += fluid_work(state.m, state.is_wall, a, held_back)
             out["damped_start"] = (power, drift)
         return out
 
