@@ -282,6 +282,59 @@ def load_baseline(path: str | Path) -> dict:
     return baseline
 
 
+def scaling(results: dict, dim: int, sizes: tuple[float, ...], steps: int, env: dict, repeat: int, interval: float,
+            n_effects: float, reference: bool, log) -> None:
+    """The figures of the sizes (into ``results``): compilation, ns per particle-step with noise, where
+    the time goes, the reference engine beside the fast one, what leaving the viscosity out saves, the
+    scaling exponent."""
+    with tempfile.TemporaryDirectory() as cache:  # an empty Numba cache: the first run compiles
+        env_cold = dict(env, NUMBA_CACHE_DIR=cache)
+        cold = run_worker("fast", dim, sizes[0], 1, env_cold)
+        warm = run_worker("fast", dim, sizes[0], 1, env_cold)
+    results["compile_s"] = cold["first_step_s"]
+    results["cached_start_to_first_step_s"] = warm["start_to_first_step_s"]
+    log(f"compile (empty cache, N = {cold['particles']:,}): {cold['first_step_s']:.1f} s; cached run, process "
+        f"start to first step done: {warm['start_to_first_step_s']:.2f} s")
+    log(f"{'engine':>9} {'N':>9} {'ns/step/particle':>17} {'incl. rebuild':>14} {'noise':>6} {'pairs/s':>10} "
+        f"{'peak MB':>8} {'B/particle':>10}")
+    for n in sizes:
+        r = measure("fast", dim, n, steps, env, repeat=repeat, interval=interval)
+        r["requested"] = n
+        r["ns_per_particle_step_no_rebuild"] = 1e9 * r["step_s"] / r["particles"]
+        r["pairs_per_second"] = r["pairs"] / r["effective_step_s"]
+        results["fast"].append(r)
+        log(f"{'fast':>9} {r['particles']:>9,} {r['ns_per_particle_step_no_rebuild']:>17.0f} "
+            f"{r['ns_per_particle_step']:>14.0f} {100 * r['noise']:>5.1f}% {r['pairs_per_second']:>10.2e} "
+            f"{r['peak_rss_bytes'] / 2**20:>8.0f} {r['peak_rss_bytes'] / r['particles']:>10.0f}")
+    log("where the time goes (ns per particle-step; share of the largest size's step, rebuild included):")
+    for line in pass_table(results["fast"], interval):
+        log(line)
+    if reference:
+        results["speedup"] = {}
+        for n in REFERENCE_SIZES:
+            ref = measure("reference", dim, n, 3, env)
+            fast = measure("fast", dim, n, steps, env, interval=interval)
+            results["reference"].append(ref)
+            results.setdefault("fast_small", []).append(fast)
+            results["speedup"][ref["particles"]] = ref["effective_step_s"] / fast["effective_step_s"]
+            log(f"{'reference':>9} {ref['particles']:>9,} {ref['ns_per_particle_step']:>17.0f}   "
+                f"fast {fast['ns_per_particle_step']:.0f}: {results['speedup'][ref['particles']]:.0f} x faster")
+    effects = {v: run_worker("fast", dim, n_effects, 2 * steps, env, v) for v in ("no_viscosity", "zero_viscosity")}
+    results["effects"] = {"particles": effects["no_viscosity"]["particles"],
+                          "no_viscosity_step_s": effects["no_viscosity"]["step_s"],
+                          "zero_viscosity_step_s": effects["zero_viscosity"]["step_s"],
+                          "saving": 1 - effects["no_viscosity"]["step_s"] / effects["zero_viscosity"]["step_s"]}
+    log(f"N = {results['effects']['particles']:,}: no viscosity effect {1e3 * effects['no_viscosity']['step_s']:.2f} ms "
+        f"per step, the effect with alpha = 0 {1e3 * effects['zero_viscosity']['step_s']:.2f} ms: "
+        f"{100 * results['effects']['saving']:.0f} % saved")
+    big = [r for r in results["fast"] if r["particles"] >= 0.9e4]
+    if len(big) >= 2:
+        results["scaling_exponent"] = scaling_exponent([r["particles"] for r in big],
+                                                       [r["effective_step_s"] for r in big])
+        log(f"scaling exponent of time per step against N ({big[0]['particles']:,} to "
+            f"{big[-1]['particles']:,}): {results['scaling_exponent']:.3f}")
+
+
 def bench(dim: int = 2, sizes: tuple[float, ...] | None = None, threads: int | None = None,
           steps: int = 10, out: str | Path | None = "reports", reference: bool = True, repeat: int = 1,
           remedies_only: bool = False, against: str | Path | None = None, update_baseline: bool = False,
@@ -310,53 +363,12 @@ def bench(dim: int = 2, sizes: tuple[float, ...] | None = None, threads: int | N
     if threads:
         env["NUMBA_NUM_THREADS"] = str(threads)
     results: dict = {"dim": dim, "sizes": list(sizes), "repeat": repeat, "fast": [], "reference": []}
-    if not remedies_only:
-        with tempfile.TemporaryDirectory() as cache:  # an empty Numba cache: the first run compiles
-            env_cold = dict(env, NUMBA_CACHE_DIR=cache)
-            cold = run_worker("fast", dim, sizes[0], 1, env_cold)
-            warm = run_worker("fast", dim, sizes[0], 1, env_cold)
-        results["compile_s"] = cold["first_step_s"]
-        results["cached_start_to_first_step_s"] = warm["start_to_first_step_s"]
-        log(f"compile (empty cache, N = {cold['particles']:,}): {cold['first_step_s']:.1f} s; cached run, process "
-            f"start to first step done: {warm['start_to_first_step_s']:.2f} s")
     interval = rebuild_interval(dim)
     results["rebuild_interval_steps"] = interval
     log(f"neighbour-list rebuild every {interval:.1f} steps (mean over a full dam break)")
-    if not remedies_only:
-        log(f"{'engine':>9} {'N':>9} {'ns/step/particle':>17} {'incl. rebuild':>14} {'noise':>6} {'pairs/s':>10} "
-            f"{'peak MB':>8} {'B/particle':>10}")
-        for n in sizes:
-            r = measure("fast", dim, n, steps, env, repeat=repeat, interval=interval)
-            r["requested"] = n
-            r["ns_per_particle_step_no_rebuild"] = 1e9 * r["step_s"] / r["particles"]
-            r["pairs_per_second"] = r["pairs"] / r["effective_step_s"]
-            results["fast"].append(r)
-            log(f"{'fast':>9} {r['particles']:>9,} {r['ns_per_particle_step_no_rebuild']:>17.0f} "
-                f"{r['ns_per_particle_step']:>14.0f} {100 * r['noise']:>5.1f}% {r['pairs_per_second']:>10.2e} "
-                f"{r['peak_rss_bytes'] / 2**20:>8.0f} {r['peak_rss_bytes'] / r['particles']:>10.0f}")
-        log("where the time goes (ns per particle-step; share of the largest size's step, rebuild included):")
-        for line in pass_table(results["fast"], interval):
-            log(line)
-    if reference and not remedies_only:
-        results["speedup"] = {}
-        for n in REFERENCE_SIZES:
-            ref = measure("reference", dim, n, 3, env)
-            fast = measure("fast", dim, n, steps, env, interval=interval)
-            results["reference"].append(ref)
-            results.setdefault("fast_small", []).append(fast)
-            results["speedup"][ref["particles"]] = ref["effective_step_s"] / fast["effective_step_s"]
-            log(f"{'reference':>9} {ref['particles']:>9,} {ref['ns_per_particle_step']:>17.0f}   "
-                f"fast {fast['ns_per_particle_step']:.0f}: {results['speedup'][ref['particles']]:.0f} x faster")
     n_effects = min(sizes, key=lambda n: abs(math.log(n / 1e5)))
     if not remedies_only:
-        effects = {v: run_worker("fast", dim, n_effects, 2 * steps, env, v) for v in ("no_viscosity", "zero_viscosity")}
-        results["effects"] = {"particles": effects["no_viscosity"]["particles"],
-                              "no_viscosity_step_s": effects["no_viscosity"]["step_s"],
-                              "zero_viscosity_step_s": effects["zero_viscosity"]["step_s"],
-                              "saving": 1 - effects["no_viscosity"]["step_s"] / effects["zero_viscosity"]["step_s"]}
-        log(f"N = {results['effects']['particles']:,}: no viscosity effect {1e3 * effects['no_viscosity']['step_s']:.2f} ms "
-            f"per step, the effect with alpha = 0 {1e3 * effects['zero_viscosity']['step_s']:.2f} ms: "
-            f"{100 * results['effects']['saving']:.0f} % saved")
+        scaling(results, dim, sizes, steps, env, repeat, interval, n_effects, reference, log)
     flowing = measure("fast", dim, n_effects, 2 * steps, env, "flowing", repeat=repeat)
     results["remedies"] = {"particles": flowing["particles"], "requested": n_effects, "variants": {},
                            "plain": {k: flowing[k] for k in ("step_s", "noise", "breakdown_s")}}
@@ -370,23 +382,16 @@ def bench(dim: int = 2, sizes: tuple[float, ...] | None = None, threads: int | N
                                                  "noise": r["noise"], "breakdown_s": r["breakdown_s"]}
         log(f"  {name:22} {1e3 * r['step_s']:.2f} ms per step: {100 * (r['step_s'] / flowing['step_s'] - 1):+.0f} % "
             f"(ms: {where})")
-    big = [r for r in results["fast"] if r["particles"] >= 0.9e4]
-    if len(big) >= 2:
-        results["scaling_exponent"] = scaling_exponent([r["particles"] for r in big],
-                                                       [r["effective_step_s"] for r in big])
-        log(f"scaling exponent of time per step against N ({big[0]['particles']:,} to "
-            f"{big[-1]['particles']:,}): {results['scaling_exponent']:.3f}")
     results["figures"] = figures(results)
     if baseline is not None:
-        workers = [r["threads"] for r in results["fast"]] or [threads]
-        results["slower"] = compare(results["figures"], baseline, log, threads=workers[0])
+        results["slower"] = compare(results["figures"], baseline, log, threads=flowing["threads"])
         if repeat == 1:
             log("note: with --repeat 1 this run's noise is not measured (0); only the baseline's counts")
         log(f"{len(results['slower'])} figure(s) slower than the baseline by more than their noise"
             + (": " + "; ".join(results["slower"]) if results["slower"] else ""))
     if update_baseline:
         record = {"recorded": time.strftime("%Y-%m-%d"),
-                  "machine": dict(environment(), numba_threads=results["fast"][0]["threads"]),
+                  "machine": dict(environment(), numba_threads=flowing["threads"]),  # the workers' count
                   "options": {"dim": dim, "sizes": list(sizes), "threads": threads, "steps": steps, "repeat": repeat,
                               "remedies_only": remedies_only},
                   "figures": results["figures"]}
