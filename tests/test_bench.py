@@ -63,17 +63,6 @@ def test_a_damaged_baseline_is_refused(tmp_path, text):
         B.compare({"a": _figure(1.0, 0.0)}, B.load_baseline(path))
 
 
-def test_the_command_refuses_a_damaged_baseline_in_one_line_before_any_run(tmp_path):
-    path = tmp_path / "baseline.json"
-    path.write_text("{\"figures\": [1, 2]}")
-    done = subprocess.run([sys.executable, "-m", "sph.entry", "bench", "--against", str(path), "--sizes", "1e4",
-                           "--out", str(tmp_path)], capture_output=True, text=True, timeout=120)
-    assert done.returncode == 2, done.stderr
-    lines = done.stderr.strip().splitlines()
-    assert len(lines) == 1 and str(path) in lines[0] and "figures" in lines[0], done.stderr
-    assert not any(tmp_path.glob("*bench*"))
-
-
 def test_the_committed_baseline_holds_each_figure_with_its_noise():
     baseline = json.loads(B.BASELINE.read_text())
     figures = baseline["figures"]
@@ -90,15 +79,23 @@ def test_a_baseline_value_that_cannot_be_compared_is_said_so_not_divided_by():
     assert all(line.endswith("baseline value unusable") for line in printed[2:])
 
 
-@pytest.mark.parametrize("options, fragment", [
-    (["--update-baseline", "--repeat", "1"], "--repeat 3"),
-    (["--update-baseline", "--remedies", "--repeat", "3"], "--remedies"),
-    (["--remedies", "--sizes", "1e4", "1e5"], "one size"),
+def _damaged_baseline(tmp_path):
+    path = tmp_path / "baseline.json"
+    path.write_text("{\"figures\": [1, 2]}")
+    return ["--against", str(path), "--sizes", "1e4"], [str(path), "figures"]
+
+
+@pytest.mark.parametrize("case", [
+    _damaged_baseline,
+    lambda tmp: (["--update-baseline", "--repeat", "1"], ["--repeat 3"]),
+    lambda tmp: (["--update-baseline", "--remedies", "--repeat", "3"], ["--remedies"]),
+    lambda tmp: (["--remedies", "--sizes", "1e4", "1e5"], ["one size"]),
 ])
-def test_a_partial_baseline_or_an_ambiguous_size_is_refused_before_any_run(tmp_path, options, fragment):
+def test_bad_options_are_refused_in_one_line_before_any_run(tmp_path, case):
+    options, fragments = case(tmp_path)
     done = subprocess.run([sys.executable, "-m", "sph.entry", "bench", *options, "--out", str(tmp_path)],
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 2, done.stderr
     lines = done.stderr.strip().splitlines()
-    assert len(lines) == 1 and fragment in lines[0], done.stderr
+    assert len(lines) == 1 and all(f in lines[0] for f in fragments), done.stderr
     assert not any(tmp_path.glob("*bench*"))
