@@ -18,7 +18,9 @@ build, so a resumed run stays bit-identical.
 
 from __future__ import annotations
 
+import hashlib
 from functools import update_wrapper
+from pathlib import Path
 from types import FunctionType
 from typing import Any, Callable
 
@@ -27,10 +29,23 @@ import numba
 PARALLEL_FROM = 2000  # loops over at least this many items run in parallel (measured above)
 
 
+def source_digest() -> str:
+    """Eight hex digits of the fast engine's source. Numba's disk cache checks only the file that
+    defines a loop, not the helpers it inlines from other files (numba/numba#1833): after an edit to
+    kernels.py a cached loop in forces.py would keep the old kernel. The digest in every build's name
+    makes any edit to this package a new cache entry."""
+    text = b"".join(path.read_bytes() for path in sorted(Path(__file__).parent.glob("*.py")))
+    return hashlib.sha256(text).hexdigest()[:8]
+
+
+SOURCE = source_digest()
+
+
 def _renamed(func: FunctionType, suffix: str) -> FunctionType:
     """A copy of ``func`` under another qualified name. Numba's disk cache files a function by its
     name and code, not by its compile options (numba/numba#6845: a parallel and a serial build of
-    one function would load each other's machine code), so each build gets its own name."""
+    one function would load each other's machine code), so each build gets its own name, and the
+    name carries the source digest."""
     copy = FunctionType(func.__code__, func.__globals__, func.__name__, func.__defaults__, func.__closure__)
     copy.__kwdefaults__, copy.__module__ = func.__kwdefaults__, func.__module__
     copy.__qualname__ = f"{func.__qualname__}_{suffix}"
@@ -43,8 +58,8 @@ class Loop:
     ``PARALLEL_FROM`` rows."""
 
     def __init__(self, func: FunctionType, fastmath: Any = False):
-        self.parallel = numba.njit(cache=True, parallel=True, fastmath=fastmath)(func)
-        self.serial = numba.njit(cache=True, fastmath=fastmath)(_renamed(func, "serial"))
+        self.parallel = numba.njit(cache=True, parallel=True, fastmath=fastmath)(_renamed(func, f"parallel_{SOURCE}"))
+        self.serial = numba.njit(cache=True, fastmath=fastmath)(_renamed(func, f"serial_{SOURCE}"))
         update_wrapper(self, func)
 
     def __call__(self, *args):
