@@ -10,6 +10,7 @@ from typing import Callable
 import numba
 from numba import prange
 
+from sph.fast.eos import tait_density_step
 from sph.fast.flags import ANTUONO, FASTMATH, FOURTAKAS, MOLTENI, Flags
 from sph.fast.geometry import components, separation
 from sph.fast.jit import loop
@@ -33,7 +34,7 @@ def diffusion_molteni(rho_i, rho_j, V_j, dW_r):
 def diffusion_fourtakas(rho_i, rho_j, V_j, dW_r, g_dot_x, rho0, k, inv_gamma):
     """Molteni's term with rho_j - rho_i less rho^H_ij = rho0 ((1 + rho0 (-g . x_ij)/k)^(1/gamma) - 1),
     its hydrostatic part (Fourtakas et al. 2019, eqs. 15-17)."""
-    hydrostatic = rho0 * ((1.0 + rho0 * -g_dot_x / k) ** inv_gamma - 1.0)
+    hydrostatic = rho0 * tait_density_step(rho0 * -g_dot_x / k, inv_gamma)
     return -2.0 * (rho_j - rho_i - hydrostatic) * dW_r * V_j
 
 

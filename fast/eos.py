@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Callable
 
 import numba
@@ -28,6 +29,30 @@ def tait_pressure(rho, rho0, k, gamma, background):
 def tait_density(p, rho0, k, gamma, background):
     """The inverse, rho = rho0 ((p - p_b)/k + 1)^(1/gamma), floored at 1e-12 (Adami wall densities)."""
     return rho0 * max((p - background) / k + 1.0, 1e-12) ** (1.0 / gamma)
+
+
+@numba.njit(cache=True, inline="always")
+def binomial_series(u, a, terms):
+    """(1 + u)^a - 1 = a u (1 + (a-1)/2 u (1 + (a-2)/3 u (...))) to u^terms, in Horner form."""
+    s = 1.0
+    for n in range(terms - 1, 0, -1):  # (a - n)/(n + 1): the ratio of the terms in u^(n+1) and u^n
+        s = 1.0 + (a - n) / (n + 1) * u * s
+    return a * u * s
+
+
+@numba.njit(cache=True, inline="always")
+def tait_density_step(u, inv_gamma):
+    """(1 + u)^(1/gamma) - 1, the relative density step of the Tait column across a pressure step
+    u k, without the cancellation and the pow of the direct form: the binomial series to u^4 for
+    |u| < 1e-4 and to u^8 for |u| < 1e-2 (either remainder below 1e-16 of the result), otherwise
+    expm1(log1p(u)/gamma). Between neighbours u = rho0 g dz / k is 1e-5 to 1e-3, so the pair loop
+    never calls a transcendental function (the pow cost Fourtakas's diffusion more than the rest of
+    its pass)."""
+    if abs(u) < 1e-4:
+        return binomial_series(u, inv_gamma, 4)
+    if abs(u) < 1e-2:
+        return binomial_series(u, inv_gamma, 8)
+    return math.expm1(math.log1p(u) * inv_gamma)
 
 
 def compile_pressure(flags: Flags) -> Callable:

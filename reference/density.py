@@ -43,8 +43,10 @@ def diffusion_fourtakas(pairs: Pairs, rho: np.ndarray, V: np.ndarray, is_wall: n
     """Molteni's term with rho_j - rho_i less its hydrostatic part rho^H_ij
     = rho0 ((1 + rho0 (-g . x_ij) / k)^(1/gamma) - 1), the density step of the Tait column between
     the two heights (Fourtakas et al. 2019, Comput. Fluids 190, 346, eqs. 15-17): a column at rest
-    in Tait balance is not diffused, where Molteni's term pulls it towards uniform density."""
-    hydrostatic = rho0 * ((1.0 + rho0 * -(pairs.dx @ g) / k) ** (1.0 / gamma) - 1.0)
+    in Tait balance is not diffused, where Molteni's term pulls it towards uniform density.
+    Written as expm1(log1p(u)/gamma), u = rho0 (-g . x_ij)/k ~ 1e-4: (1 + u)^(1/gamma) - 1 would cancel
+    all but the last few digits."""
+    hydrostatic = rho0 * np.expm1(np.log1p(rho0 * -(pairs.dx @ g) / k) / gamma)
     return _diffusion(pairs, rho[pairs.j] - rho[pairs.i] - hydrostatic, V, is_wall, delta, h, c0)
 
 
