@@ -284,3 +284,18 @@ def test_particles_flung_apart_keep_the_cell_grid_small():
     assert grid.cells <= 64 and np.all(grid.edge[:2] >= 0.1)
     with pytest.raises(RunDiverged):
         make_grid(np.array([[0.0, np.nan]]), 0.1, (False, False), np.zeros(2), np.ones(2))
+
+
+@given(u=st.floats(-0.05, 0.05).filter(lambda u: u == 0 or abs(u) > 1e-12), gamma=st.sampled_from([1.0, 3.0, 7.0]))
+@settings(max_examples=300, deadline=None)
+def test_tait_density_step_is_exact_to_round_off(u: float, gamma: float) -> None:
+    """(1 + u)^(1/gamma) - 1 through the series (|u| < 1e-2) or expm1/log1p, against 60 digits
+    (enough for u down to 1e-12: 1 + u keeps 48 of them)."""
+    from decimal import Decimal, localcontext
+
+    from sph.fast.eos import tait_density_step
+    with localcontext() as ctx:
+        ctx.prec = 60
+        exact = float(((1 + Decimal(u)).ln() / Decimal(gamma)).exp() - 1)
+    got = tait_density_step(u, 1.0 / gamma)
+    assert abs(got - exact) <= 2e-15 * abs(exact) + 1e-300
