@@ -394,3 +394,37 @@ def test_masked_max_is_the_masked_reduction(values, data):
     where = np.array(data.draw(st.lists(st.booleans(), min_size=len(v), max_size=len(v))), dtype=bool)
     old, new = float(np.max(v, where=where, initial=0.0)), masked_max(v, where)
     assert (math.isnan(old) and math.isnan(new)) or old == new
+
+
+@given(seed=st.integers(0, 2**31), poison=st.sampled_from(["", "a", "rho", "x", "v", "wall_rho"]))
+@settings(max_examples=40, deadline=None)
+def test_the_watchdogs_one_pass_finds_what_numpy_finds(seed: int, poison: str) -> None:
+    """extremes: finiteness over every particle; the fluid's bounding box, max |v|, max |a| and
+    max rho as the NumPy reductions give them (exactly: max is exact); a NaN in a or rho of a fluid
+    particle is the maximum, one in a wall particle's rho is not seen."""
+    from sph.core.state import make_state
+    from sph.driver.watchdog import extremes
+
+    rng = np.random.default_rng(seed)
+    state = make_state(scene())
+    state.v[:] = rng.normal(size=state.v.shape)
+    state.a = rng.normal(size=state.x.shape)
+    rho = 1000.0 + rng.normal(size=state.n)
+    fluid, wall = np.flatnonzero(state.fluid), np.flatnonzero(state.is_wall)
+    k = int(rng.choice(fluid))
+    if poison == "wall_rho":
+        rho[wall[0]] = np.nan
+    elif poison == "rho":
+        rho[k] = np.nan
+    elif poison:
+        getattr(state, poison)[k, -1] = np.nan
+    ext = extremes(state, rho)
+    assert ext.finite == (poison not in ("x", "v"))
+    if not ext.finite:
+        return
+    f = state.fluid
+    assert ext.low == tuple(state.x[f].min(axis=0)) and ext.high == tuple(state.x[f].max(axis=0))
+    assert ext.v_max == math.sqrt(np.max(np.einsum("ij,ij->i", state.v, state.v)[f]))
+    a_max = math.sqrt(np.max(np.einsum("ij,ij->i", state.a, state.a)[f]))
+    assert math.isnan(ext.a_max) if poison == "a" else ext.a_max == a_max
+    assert math.isnan(ext.rho_max) if poison == "rho" else ext.rho_max == np.max(rho[f])

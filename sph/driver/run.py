@@ -23,7 +23,7 @@ from tqdm import tqdm
 from sph.core.files import InputError
 from sph.core.protocol import RunDiverged, RunInterrupted
 from sph.core.scene import Scene, SceneError, with_changes
-from sph.core.state import State, make_state, max_norm
+from sph.core.state import State, make_state
 from sph.core.timestep import check_fixed_dt, stable_dt
 from sph.driver.checkpoint import CHECKPOINT, load_checkpoint, save_checkpoint, start_run, write_scene
 from sph.driver.diagnostics import budget_summary, diagnostics, energy_budget, hydrostatic_check
@@ -33,22 +33,27 @@ from sph.driver.preflight import grid_count, grid_geometry, preflight
 from sph.driver.probes import Probes
 from sph.driver.report import write_run_report
 from sph.driver.result import RunResult, Snapshot
-from sph.driver.watchdog import Failure, check_state, check_time_step, likely_cause
+from sph.driver.watchdog import Failure, Watchdog, check_time_step, extremes, likely_cause
 
 
-def step_maxima(scene: Scene, state: State) -> tuple[float, float]:
-    """(|v|max, |a|max) over the fluid, as the time step sees them: gravity before any acceleration."""
-    if state.a is not None:
-        return state.max_fluid_speed, max_norm(state.a, state.fluid)
-    g = scene.effects.gravity
-    return state.max_fluid_speed, (float(np.linalg.norm(g.g)) if g is not None else 0.0)
+def step_maxima(scene: Scene, state: State, maxima: tuple[float, float] | None = None) -> tuple[float, float]:
+    """(|v|max, |a|max) over the fluid, as the time step sees them: gravity before any acceleration.
+    ``maxima`` are the state's as the watchdog found them (the same pass, so the same figures)."""
+    if state.a is None:
+        g = scene.effects.gravity
+        return state.max_fluid_speed, (float(np.linalg.norm(g.g)) if g is not None else 0.0)
+    if maxima is None:
+        ext = extremes(state)
+        maxima = ext.v_max, ext.a_max
+    return maxima
 
 
-def time_step(scene: Scene, state: State) -> float:
-    """The fixed dt, or cfl times the stability bound at the current |v|max and |a|max."""
+def time_step(scene: Scene, state: State, maxima: tuple[float, float] | None = None) -> float:
+    """The fixed dt, or cfl times the stability bound at the current |v|max and |a|max (``maxima``:
+    the watchdog's, when it has just checked this state)."""
     if not isinstance(scene.time.dt, str):
         return scene.time.dt
-    dt = scene.time.cfl * stable_dt(scene, *step_maxima(scene, state))
+    dt = scene.time.cfl * stable_dt(scene, *step_maxima(scene, state, maxima))
     if not math.isfinite(dt):
         raise ValueError("no time-step bound applies (no pressure, viscosity, velocity or force): "
                          "give time.dt explicitly")
@@ -205,6 +210,7 @@ class Run:
         self.timed = True           # engine_time covers the whole run (not so for an older checkpoint)
         self.checkpointed: int | None = None  # step of the last checkpoint written
         self.good: State | None = None        # the state before the current step (the watchdog's)
+        self.watchdog = Watchdog(scene)
         self.probes = Probes(scene)           # [[output.probe]]: sample times and series
 
     def record(self) -> None:
@@ -255,7 +261,7 @@ class Run:
                     if self.folder is not None:
                         self.checkpoint()
                     self.stopped(f"interrupted by {stop[0]}" + (" before the first step" if state.step == 0 else ""))
-                dt = time_step(scene, state)
+                dt = time_step(scene, state, self.watchdog.maxima)
                 self.dt_first = self.dt_first or dt
                 self.take_step(land_on(dt, self.probes.next_time() - state.t), t_end)
                 self.probes.sample(self.eng, state)
@@ -294,9 +300,9 @@ class Run:
                 spent = time.perf_counter() - start
                 self.engine_time += spent
                 self.first_step = self.first_step or spent
-                failure = check_state(self.scene, state, self.eng.last_rho)
+                failure = self.watchdog.check(state, self.eng.last_rho)
             except RunDiverged as e:  # raised inside the engine (e.g. the cell grid met non-finite x)
-                failure = check_state(self.scene, state, None) or Failure(state.step, state.t, str(e))
+                failure = self.watchdog.check(state, None) or Failure(state.step, state.t, str(e))
                 failure.step = good.step + 1  # the engine stopped inside this step
         if failure is not None:
             self.diverged(failure, good, dt)

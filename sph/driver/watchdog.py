@@ -25,12 +25,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
+import numba
 import numpy as np
 from scipy.spatial import cKDTree
 
 from sph.core.scene import Scene
-from sph.core.state import State, masked_max, wall_layers
+from sph.core.state import State, wall_layers
 from sph.core.timestep import stable_dt
 
 SPEED_LIMIT = 1.0      # in units of c0
@@ -75,64 +77,112 @@ def check_time_step(state: State, dt: float, dt_first: float) -> Failure | None:
     return None
 
 
-def check_state(scene: Scene, state: State, rho: np.ndarray | None) -> Failure | None:
-    """After a step: finite, below SPEED_LIMIT c0 and below DENSITY_LIMIT rho0 (fluid particles).
+class Extremes(NamedTuple):
+    """What one pass over a state finds: whether every x and v is finite, and over the fluid the
+    lowest and highest coordinate per axis, max |v|, max |a| (0 without a) and max rho (0 without)."""
+    finite: bool
+    low: tuple[float, ...]
+    high: tuple[float, ...]
+    v_max: float
+    a_max: float
+    rho_max: float
 
-    ``rho`` is the density of the step's last force evaluation, in the state's order (or None): for
-    leapfrog that is the new state's, for the Euler schemes the step's start (one step behind).
-    O(N) array reductions only; the offending particle is looked up only on failure.
-    """
-    fluid = state.fluid
-    v, limit = state.v, SPEED_LIMIT * scene.c0
-    # cheap first: max |v_k| over components bounds |v| within sqrt(d); NaN fails every comparison
-    v_inf = max(-float(v.min()), float(v.max())) if v.size else 0.0
-    if not (math.isfinite(v_inf) and math.isfinite(float(state.x.sum()))):
-        speed2 = squared_speeds(v)
-        bad = ~(np.isfinite(speed2) & np.all(np.isfinite(state.x), axis=1))
-        return _failure(state, bad, int(np.flatnonzero(bad)[0]), "non-finite positions or velocities")
-    leaked = _through_walls(scene, state)
-    if leaked is not None:
-        return leaked
-    if scene.c0 > 0 and math.sqrt(state.dim) * v_inf > limit:
-        speed2 = squared_speeds(v)
-        v_max = math.sqrt(float(np.max(speed2, where=fluid, initial=0.0)))
-        if v_max > limit:
-            return _failure(state, fluid & (speed2 > limit**2), int(np.argmax(np.where(fluid, speed2, -1.0))),
-                            f"max |v| = {v_max:.3g} m/s exceeds {SPEED_LIMIT:g} c0 = {limit:.3g} m/s")
-    if rho is not None and scene.effects.pressure is not None:
-        rho0 = scene.fluid.rho0
-        rho_max = masked_max(rho, fluid)
-        if not rho_max <= DENSITY_LIMIT * rho0:  # also catches NaN
-            ratio = np.where(fluid, rho, 0.0) / rho0
-            return _failure(state, ~(ratio <= DENSITY_LIMIT) & fluid,
+
+@numba.njit(cache=True)
+def _extremes(x, v, a, rho, is_wall):
+    """The one pass behind ``extremes``: a NaN in |a|^2 or rho stays the maximum once met."""
+    n, d = x.shape
+    finite = True
+    low, high = np.full(d, np.inf), np.full(d, -np.inf)
+    v2 = a2 = rho_max = 0.0
+    for i in range(n):
+        for k in range(d):
+            finite = finite and math.isfinite(x[i, k]) and math.isfinite(v[i, k])
+        if is_wall[i]:
+            continue
+        s = 0.0
+        for k in range(d):
+            low[k] = min(low[k], x[i, k])
+            high[k] = max(high[k], x[i, k])
+            s += v[i, k] * v[i, k]
+        v2 = max(v2, s)
+        if len(a):
+            s = 0.0
+            for k in range(d):
+                s += a[i, k] * a[i, k]
+            if s > a2 or s != s:
+                a2 = s
+        if len(rho) and (rho[i] > rho_max or rho[i] != rho[i]):
+            rho_max = rho[i]
+    return finite, low, high, math.sqrt(v2), math.sqrt(a2), rho_max
+
+
+def extremes(state: State, rho: np.ndarray | None = None) -> Extremes:
+    """One compiled pass over the state for everything the watchdog and the time step bound
+    need: a dozen NumPy reductions cost a 1 000-particle dam break a quarter of its engine time."""
+    d = state.dim
+    a = state.a if state.a is not None else np.empty((0, d))
+    finite, low, high, v_max, a_max, rho_max = _extremes(state.x, state.v, a, np.empty(0) if rho is None else rho,
+                                                          state.is_wall)
+    return Extremes(bool(finite), tuple(low.tolist()), tuple(high.tolist()), v_max, a_max, rho_max)
+
+
+class Watchdog:
+    """The after-step checks of one scene, with their bounds worked out once (they run every step).
+
+    ``check(state, rho)`` returns a Failure or None; ``rho`` is the density of the step's last force
+    evaluation, in the state's order (or None): for leapfrog that is the new state's, for the Euler
+    schemes the step's start (one step behind). Only on failure is the offending particle looked up.
+    ``maxima`` keeps (max |v|, max |a|) of the state last checked, for the next time step."""
+
+    def __init__(self, scene: Scene):
+        self.scene = scene
+        self.speed_limit = SPEED_LIMIT * scene.c0 if scene.c0 > 0 else math.inf
+        self.rho_limit = DENSITY_LIMIT * scene.fluid.rho0 if scene.effects.pressure is not None else math.inf
+        box = scene.walls.container if scene.walls is not None else None
+        self.walls: list[tuple[int, float, float]] = []  # (axis, lower, upper) of the walls' outer layer
+        if box is not None and not box.open:
+            thick = wall_layers(scene) * scene.discretisation.dx
+            self.walls = [(a, lo - thick, hi + thick) for a, (lo, hi, periodic)
+                          in enumerate(zip(box.lower, box.upper, scene.periodic)) if not periodic]
+        self.maxima: tuple[float, float] | None = None
+
+    def check(self, state: State, rho: np.ndarray | None) -> Failure | None:
+        ext = extremes(state, rho)
+        self.maxima = ext.v_max, ext.a_max
+        if not ext.finite:
+            bad = ~(np.all(np.isfinite(state.x), axis=1) & np.all(np.isfinite(state.v), axis=1))
+            return _failure(state, bad, int(np.flatnonzero(bad)[0]), "non-finite positions or velocities")
+        if any(ext.low[a] < lower or ext.high[a] > upper for a, lower, upper in self.walls):
+            return self._through_walls(state)
+        if ext.v_max > self.speed_limit:
+            speed2 = np.where(state.fluid, squared_speeds(state.v), -1.0)
+            return _failure(state, speed2 > self.speed_limit**2, int(np.argmax(speed2)),
+                            f"max |v| = {ext.v_max:.3g} m/s exceeds {SPEED_LIMIT:g} c0 = {self.speed_limit:.3g} m/s")
+        if rho is not None and not ext.rho_max <= self.rho_limit:  # also catches NaN
+            rho0 = self.scene.fluid.rho0
+            ratio = np.where(state.fluid, rho, 0.0) / rho0
+            return _failure(state, ~(ratio <= DENSITY_LIMIT) & state.fluid,
                             int(np.argmax(np.where(np.isnan(ratio), np.inf, ratio))),
-                            f"max rho/rho0 = {rho_max / rho0:.4g} exceeds {DENSITY_LIMIT:g}")
-    return None
+                            f"max rho/rho0 = {ext.rho_max / rho0:.4g} exceeds {DENSITY_LIMIT:g}")
+        return None
+
+    def _through_walls(self, state: State) -> Failure:
+        """The first fluid particle beyond the walls' outer layer on a closed axis, named."""
+        axes = [a for a, _, _ in self.walls]
+        lower, upper = np.array([lo for _, lo, _ in self.walls]), np.array([hi for _, _, hi in self.walls])
+        x = state.x[:, axes]
+        out = state.fluid & np.any((x < lower) | (x > upper), axis=1)
+        worst = int(np.flatnonzero(out)[0])
+        b = int(np.flatnonzero((x[worst] < lower) | (x[worst] > upper))[0])
+        return _failure(state, out, worst, f"{LEAKED}: {'xyz'[axes[b]]} = {x[worst, b]:.4g} m, outside the walls' "
+                        f"outer layer at [{lower[b]:.4g}, {upper[b]:.4g}] m")
 
 
-def _through_walls(scene: Scene, state: State) -> Failure | None:
-    """A fluid particle beyond the outer wall layer of a closed container (no open face) on a
-    non-periodic axis, if any: two reductions per axis."""
-    box = scene.walls.container if scene.walls is not None else None
-    if box is None or box.open:
-        return None
-    thick = wall_layers(scene) * scene.discretisation.dx
-    lower, upper = np.array(box.lower) - thick, np.array(box.upper) + thick
-    closed = ~np.array(scene.periodic)
-    # first every particle against the bounds of the closed axes (a masked reduction along axis 0 costs
-    # ten times more): the wall particles lie inside their own outer layer, so only fluid can fail this
-    if not (np.any(state.x < np.where(closed, lower, -math.inf)) or np.any(state.x > np.where(closed, upper, math.inf))):
-        return None
-    fluid = state.fluid[:, None]
-    low = np.min(state.x, axis=0, where=fluid, initial=math.inf)
-    high = np.max(state.x, axis=0, where=fluid, initial=-math.inf)
-    if not np.any(closed & ((low < lower) | (high > upper))):
-        return None
-    out = state.fluid & np.any(closed & ((state.x < lower) | (state.x > upper)), axis=1)
-    worst = int(np.flatnonzero(out)[0])
-    a = int(np.flatnonzero(closed & ((state.x[worst] < lower) | (state.x[worst] > upper)))[0])
-    return _failure(state, out, worst, f"{LEAKED}: {'xyz'[a]} = {state.x[worst, a]:.4g} m, outside the walls' "
-                    f"outer layer at [{lower[a]:.4g}, {upper[a]:.4g}] m")
+def check_state(scene: Scene, state: State, rho: np.ndarray | None) -> Failure | None:
+    """After a step: finite, inside a closed container's walls, below SPEED_LIMIT c0 and below
+    DENSITY_LIMIT rho0 (fluid particles); see Watchdog.check."""
+    return Watchdog(scene).check(state, rho)
 
 
 def _failure(state: State, bad: np.ndarray, worst: int, problem: str) -> Failure:
