@@ -23,7 +23,7 @@ from sph.fast.flags import ANTUONO, flags_for, params_for
 from sph.fast.forces import gravity_ramp, velocity_damping_rate
 from sph.fast.integrate import INTEGRATORS, drift
 from sph.fast.jit import loop
-from sph.fast.neighbours import build_list, max_displacement2, pair_distances2
+from sph.fast.neighbours import build_list, max_displacement2, pairs_within
 from sph.fast.passes import compile_passes
 from sph.fast.shifting import SUMS
 
@@ -108,13 +108,17 @@ class FastEngine:
         cells, start, grid = self._sort(state, reach)
         return build_list(state.x, cells, start, grid, reach, self.scene.dim, self.flags.periodic)
 
-    def _neighbours(self, state: State) -> tuple[np.ndarray, np.ndarray]:
-        """The cached list if it still holds for this state (same particles, same order, no particle
-        moved more than skin/2 since it was built), else a new one (which re-sorts the state)."""
+    def _list_holds(self, state: State) -> bool:
+        """Does the cached list hold for this state: same particles in the same order, none moved
+        more than skin/2 since it was built?"""
         cache = self._cache
-        if (cache is not None and cache["n"] == state.n and np.array_equal(cache["id"], state.id)
-                and max_displacement2(state.x, cache["x"], self.box) < (0.5 * self.skin) ** 2):
-            return cache["offsets"], cache["neighbours"]
+        return (cache is not None and cache["n"] == state.n and np.array_equal(cache["id"], state.id)
+                and max_displacement2(state.x, cache["x"], self.box) < (0.5 * self.skin) ** 2)
+
+    def _neighbours(self, state: State) -> tuple[np.ndarray, np.ndarray]:
+        """The cached list if it still holds for this state, else a new one (which re-sorts the state)."""
+        if self._list_holds(state):
+            return self._cache["offsets"], self._cache["neighbours"]
         offsets, neighbours = self._build(state)
         self._cache = {"n": state.n, "id": state.id.copy(), "x": state.x.copy(),
                        "offsets": offsets, "neighbours": neighbours}
@@ -235,14 +239,19 @@ class FastEngine:
         return drho
 
     def evaluate(self, state: State) -> Evaluation:
-        """Steps 1-3 at the state, returned in the state's own particle order. The state is unchanged."""
-        work = state.copy()
-        offsets, neighbours = self._build(work)
+        """Steps 1-3 at the state, returned in the state's own particle order. The state is unchanged:
+        the run's own state is evaluated over the list its steps use while it holds (an output then
+        builds no list), any other over a new list of a sorted copy."""
+        if self._list_holds(state):
+            work, offsets, neighbours, back = state, self._cache["offsets"], self._cache["neighbours"], slice(None)
+        else:
+            work = state.copy()
+            offsets, neighbours = self._build(work)
+            back = self._back(state, work)
         rho, p, a, drho, _, _ = self._rates(work, offsets, neighbours, with_rate=True)
-        back = self._back(state, work)
         out = Evaluation(rho=np.empty(state.n), p=np.empty(state.n), a=np.empty_like(state.x),
-                         pairs=int(np.count_nonzero(pair_distances2(work.x, offsets, neighbours, self.box,
-                                                                    self.scene.dim) < self.support**2)))
+                         pairs=pairs_within(work.x, offsets, neighbours, self.box, self.support, self.scene.dim,
+                                            self.flags.periodic))
         out.rho[back], out.p[back], out.a[back] = rho, p, a
         fill = np.empty(state.n)  # sum_j m_j W_ij / rho0, self included: the density pass
         self.passes.density(work.x, work.m, offsets, neighbours, self.box, self.params, fill)

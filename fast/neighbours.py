@@ -20,7 +20,8 @@ from sph.fast.jit import loop
 
 @lru_cache(maxsize=None)
 def compile_list(dim: int, periodic: tuple[bool, bool, bool]):
-    """The two passes that build the list, specialised for the dimension and the periodic axes."""
+    """The two passes that build the list and the count of the interacting pairs in it, specialised
+    for the dimension and the periodic axes (as run-time arguments they made a pass ten times slower)."""
     DIM = dim
     PX, PY, PZ = periodic
     PIECES = n_pieces(dim)
@@ -49,12 +50,23 @@ def compile_list(dim: int, periodic: tuple[bool, bool, bool]):
                         neighbours[at] = j
                         at += 1
 
-    return count, fill
+    @loop
+    def within(x, offsets, neighbours, box, reach2):
+        """How many listed pairs lie closer than sqrt(reach2), minimum image (the interacting ones)."""
+        counts = np.empty(len(x), dtype=np.int64)
+        for i in prange(len(x)):
+            found = 0
+            for t in range(offsets[i], offsets[i + 1]):
+                found += separation(x, i, neighbours[t], box, DIM, PX, PY, PZ)[3] < reach2
+            counts[i] = found
+        return counts.sum()
+
+    return count, fill, within
 
 
 def build_list(x, cell, start, grid, reach: float, dim: int, periodic: tuple[bool, bool, bool]):
     """CSR neighbour list (offsets, neighbours) of all pairs closer than ``reach``, i != j."""
-    count, fill = compile_list(dim, periodic)
+    count, fill, _ = compile_list(dim, periodic)
     counts = np.empty(len(cell), dtype=np.int64)
     reach2 = reach * reach
     count(x, cell, start, grid.count, grid.periodic, grid.box, reach2, counts)
@@ -81,12 +93,6 @@ def max_displacement2(x, x_built, box):
     return d2.max() if n else 0.0
 
 
-@loop
-def pair_distances2(x, offsets, neighbours, box, dim):
-    """Squared minimum-image distance of every listed pair (to count the interacting ones)."""
-    out = np.empty(len(neighbours))
-    px, py, pz = box[0] > 0.0, box[1] > 0.0, box[2] > 0.0
-    for i in prange(len(offsets) - 1):
-        for t in range(offsets[i], offsets[i + 1]):
-            out[t] = separation(x, i, neighbours[t], box, dim, px, py, pz)[3]
-    return out
+def pairs_within(x, offsets, neighbours, box, reach: float, dim: int, periodic: tuple[bool, bool, bool]) -> int:
+    """How many of the list's pairs lie closer than ``reach`` (the list holds support + skin)."""
+    return int(compile_list(dim, periodic)[2](x, offsets, neighbours, box, reach * reach))

@@ -299,3 +299,27 @@ def test_tait_density_step_is_exact_to_round_off(u: float, gamma: float) -> None
         exact = float(((1 + Decimal(u)).ln() / Decimal(gamma)).exp() - 1)
     got = tait_density_step(u, 1.0 / gamma)
     assert abs(got - exact) <= 2e-15 * abs(exact) + 1e-300
+
+
+@pytest.mark.parametrize("name", ["dam_break_2d", "taylor_green_2d"])
+def test_evaluate_over_the_runs_own_list_equals_a_fresh_one(name: str) -> None:
+    """The run's outputs evaluate its state over the list its steps use (no list build); the result
+    is the evaluation over a new list of a sorted copy to round-off, with the same pair count, and
+    the state is left as it was."""
+    from sph.core.state import make_state
+    from sph.driver.run import time_step
+
+    scene = sph.load_scene(ROOT / "scenes" / f"{name}.toml", QUICK.get(name))
+    state = make_state(scene)
+    eng = make_engine("fast", scene)
+    for _ in range(5):
+        eng.step(state, time_step(scene, state))
+    assert eng._list_holds(state)
+    before = state.copy()
+    own, fresh = eng.evaluate(state), make_engine("fast", scene).evaluate(state)
+    assert own.pairs == fresh.pairs > 0
+    for key in ("rho", "p", "a", "fill", "drho"):
+        if getattr(fresh, key, None) is not None:
+            scale = np.max(np.abs(getattr(fresh, key)))
+            assert np.allclose(getattr(own, key), getattr(fresh, key), rtol=0, atol=1e-12 * scale), key
+    assert all(np.array_equal(a, b) for a, b in zip(state.arrays().values(), before.arrays().values()))
