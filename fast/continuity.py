@@ -45,40 +45,6 @@ def diffusion_antuono(rho_i, rho_j, V_j, dW_r, linear):
     return -2.0 * (rho_j - rho_i - linear) * dW_r * V_j
 
 
-def compile_density_gradient(flags: Flags) -> Callable:
-    """The renormalised density gradient's pass (Antuono's diffusion) for one set of flags."""
-    KERNEL, DIM = flags.kernel, flags.dim
-    PX, PY, PZ = flags.periodic
-
-    @loop(fastmath=FASTMATH)
-    def density_gradient(x, rho, V, L, is_wall, offsets, neighbours, box, params, G):
-        """G_i = grad rho_i^L = sum_{j fluid} (rho_j - rho_i) L_i gradW_ij V_j for fluid particles, 0 for
-        walls (reference/density.py: renormalised_gradient; L_i from the fluid neighbours too)."""
-        h, norm, support2 = params.h, params.norm, params.support2
-        grad_norm = norm / (h * h)
-        for i in prange(len(rho)):
-            g0 = 0.0
-            g1 = 0.0
-            g2 = 0.0
-            if not is_wall[i]:
-                for t in range(offsets[i], offsets[i + 1]):
-                    j = neighbours[t]
-                    if is_wall[j]:
-                        continue
-                    d0, d1, d2, r2 = separation(x, i, j, box, DIM, PX, PY, PZ)
-                    if r2 >= support2:
-                        continue
-                    f = (rho[j] - rho[i]) * V[j] * shape(math.sqrt(r2) / h, KERNEL, DIM)[1] * grad_norm
-                    g0 += f * (L[i, 0] * d0 + L[i, 1] * d1 + L[i, 2] * d2)  # L_i gradW_ij = W'/r L_i x_ij
-                    g1 += f * (L[i, 3] * d0 + L[i, 4] * d1 + L[i, 5] * d2)
-                    g2 += f * (L[i, 6] * d0 + L[i, 7] * d1 + L[i, 8] * d2)
-            G[i, 0] = g0
-            G[i, 1] = g1
-            G[i, 2] = g2
-
-    return density_gradient
-
-
 def compile_continuity(flags: Flags) -> Callable:
     """The continuity pass for one set of flags."""
     KERNEL, DIM = flags.kernel, flags.dim

@@ -172,7 +172,7 @@ class FastEngine:
         L = self._no_correction
         if flags.correction:
             L = np.empty((n, 9))
-            passes.correction(state.x, V, state.is_wall, offsets, neighbours, self.box, params, L)
+            passes.correction(state.x, V, rho, state.is_wall, offsets, neighbours, self.box, params, L, self._none)
         if flags.damping:
             params = params._replace(zeta=velocity_damping_rate(state.t, self.damping.rate, self.damping.duration))
         shift_sums = np.empty((n, SUMS)) if flags.shift_fused else self._none
@@ -191,11 +191,8 @@ class FastEngine:
         D = np.empty(state.n) if self.flags.diffusion else self._none[0]
         G = self._none
         if self.flags.diffusion == ANTUONO:  # the renormalised density gradients, over fluid neighbours
-            n = state.n
-            V_fluid, L, G = np.where(state.is_wall, 0.0, V), np.empty((n, 9)), np.empty((n, 3))
-            self.passes.correction(state.x, V_fluid, state.is_wall, offsets, neighbours, self.box, self.params, L)
-            self.passes.density_gradient(state.x, rho, V_fluid, L, state.is_wall, offsets, neighbours, self.box,
-                                         self.params, G)
+            L, G = np.empty((state.n, 9)), np.empty((state.n, 3))
+            self.passes.density_gradient(state.x, V, rho, state.is_wall, offsets, neighbours, self.box, self.params, L, G)
         self.passes.continuity(state.x, state.v, state.m, rho, V, state.is_wall, offsets, neighbours, self.box,
                                g, self.params, G, drho, D)
         return drho, (D if self.flags.diffusion else None)

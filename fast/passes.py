@@ -14,7 +14,7 @@ from __future__ import annotations
 from functools import lru_cache
 from typing import Callable, NamedTuple
 
-from sph.fast.continuity import compile_continuity, compile_density_gradient
+from sph.fast.continuity import compile_continuity
 from sph.fast.correction import compile_correction
 from sph.fast.density import compile_density
 from sph.fast.eos import compile_pressure
@@ -32,8 +32,8 @@ class Passes(NamedTuple):
     walls: Callable         # Adami: (x, v, rho, p, is_wall, offsets, neighbours, box, g, params, v_eff)
     per_particle: Callable  # (m, rho, p, V, p_over_rho2)
     continuity: Callable    # (x, v, m, rho, V, is_wall, offsets, neighbours, box, g, params, G, drho, D)
-    density_gradient: Callable  # Antuono: (x, rho, V, L, is_wall, offsets, neighbours, box, params, G)
-    correction: Callable    # (x, V, is_wall, offsets, neighbours, box, params, L)
+    correction: Callable    # (x, V, rho, is_wall, offsets, neighbours, box, params, L, G): L (rho, G unused)
+    density_gradient: Callable  # Antuono's: the same arguments; L and G over the fluid neighbours
     forces: Callable        # (x, v, m, rho, p, V, p_over_rho2, is_wall, offsets, neighbours, box, g, params, L, a, a_visc,
                             #  a_wall, shift_sums)
     interpolate: Callable   # (points, x, V, values, cell_lower, edge, count, start, periodic, box, params, out, shepard)
@@ -46,7 +46,7 @@ def compile_passes(flags: Flags) -> Passes:
     """The specialised loops for one set of flags."""
     return Passes(density=compile_density(flags), pressure=compile_pressure(flags), walls=compile_walls(flags),
                   per_particle=per_particle, continuity=compile_continuity(flags),
-                  density_gradient=compile_density_gradient(flags),
-                  correction=compile_correction(flags), forces=compile_forces(flags),
+                  correction=compile_correction(flags), density_gradient=compile_correction(flags, gradient=True),
+                  forces=compile_forces(flags),
                   interpolate=compile_interpolate(flags), shift_sums=compile_shift_sums(flags),
                   displacement=displacement)
