@@ -25,9 +25,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import NamedTuple
 
-import numba
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -88,9 +88,9 @@ class Extremes(NamedTuple):
     rho_max: float
 
 
-@numba.njit(cache=True)
 def _extremes(x, v, a, rho, is_wall):
-    """The one pass behind ``extremes``: a NaN in |a|^2 or rho stays the maximum once met."""
+    """The one pass behind ``extremes``, compiled (``_compiled_extremes``): a NaN in |a|^2 or rho
+    stays the maximum once met."""
     n, d = x.shape
     finite = True
     low, high = np.full(d, np.inf), np.full(d, -np.inf)
@@ -117,13 +117,18 @@ def _extremes(x, v, a, rho, is_wall):
     return finite, low, high, math.sqrt(v2), math.sqrt(a2), rho_max
 
 
+@lru_cache(maxsize=None)
+def _compiled_extremes():
+    import numba  # heavy: loaded (and the pass compiled or read from its cache) at the first check, not with the driver
+    return numba.njit(cache=True)(_extremes)
+
+
 def extremes(state: State, rho: np.ndarray | None = None) -> Extremes:
     """One compiled pass over the state for everything the watchdog and the time step bound
     need: a dozen NumPy reductions cost a 1 000-particle dam break a quarter of its engine time."""
-    d = state.dim
-    a = state.a if state.a is not None else np.empty((0, d))
-    finite, low, high, v_max, a_max, rho_max = _extremes(state.x, state.v, a, np.empty(0) if rho is None else rho,
-                                                          state.is_wall)
+    a = state.a if state.a is not None else np.empty((0, state.dim))
+    rho = rho if rho is not None else np.empty(0)
+    finite, low, high, v_max, a_max, rho_max = _compiled_extremes()(state.x, state.v, a, rho, state.is_wall)
     return Extremes(bool(finite), tuple(low.tolist()), tuple(high.tolist()), v_max, a_max, rho_max)
 
 
