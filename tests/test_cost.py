@@ -89,6 +89,8 @@ def test_the_remedy_axis_is_the_cases_own(tmp_path):
         scene = study.scene_for(p)
         assert (scene.discretisation.density == "continuity") == ("delta_sph" in p["remedy"])
         assert (scene.effects.damped_start is not None) == p["remedy"].endswith("damped")
+        if "delta_sph" in p["remedy"]:  # Fourtakas's diffusion unless the set names Antuono's
+            assert scene.effects.density_diffusion.model == ("antuono" if "antuono" in p["remedy"] else "fourtakas")
     with pytest.raises(ValueError, match="--remedies: 'delta_sph_dampd' .*did you mean 'delta_sph_damped'"):
         co.plan("hydrostatic", remedies=["delta_sph_dampd"])
     with pytest.raises(ValueError, match="not a remedy set of poiseuille"):

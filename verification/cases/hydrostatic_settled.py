@@ -43,9 +43,11 @@ T_END = 3.0
 # sph cost hydrostatic (which sweep the 2-D column through this case's scene_for and measure).
 CONTINUITY = {"discretisation.density": '"continuity"'}
 DIFFUSION = {"effects.density_diffusion": '{model="fourtakas", delta=0.1}'}
+ANTUONO = {"effects.density_diffusion": '{model="antuono", delta=0.1}'}
 DAMPING = {"effects.damped_start": '{model="velocity", duration=1.0, rate=100.0}'}
 REMEDIES = {"plain": {}, "damped": DAMPING, "delta_sph": {**CONTINUITY, **DIFFUSION},
-            "delta_sph_damped": {**CONTINUITY, **DIFFUSION, **DAMPING}}
+            "delta_sph_damped": {**CONTINUITY, **DIFFUSION, **DAMPING},
+            "delta_sph_antuono_damped": {**CONTINUITY, **ANTUONO, **DAMPING}}
 REMEDIED = "delta_sph_damped"
 H_OVER_DX = {2: "2.0", 3: "1.6"}
 BOUND_L2 = {2: 0.005, 3: 0.01}
