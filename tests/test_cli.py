@@ -334,3 +334,17 @@ def test_the_readme_scripting_api_and_the_names_that_moved(tmp_path: Path) -> No
         assert sph.simulate is sph.driver.run.simulate  # the new names do not warn
     with pytest.raises(AttributeError):
         sph.no_such_name
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_the_hydrostatic_checks_line_is_polyfits(seed: int) -> None:
+    # the closed-form least-squares line (about the means) against NumPy's SVD fit, to round-off,
+    # on a pressure-like profile of 10^5 Pa over 1 m with noise
+    from sph.driver.diagnostics import line_fit
+
+    rng = np.random.default_rng(seed)
+    y = rng.random(int(rng.integers(3, 3000)))
+    p = 1e5 * (1 - y) + rng.normal(scale=10.0 ** rng.uniform(-3, 3), size=len(y))
+    slope, intercept = line_fit(y, p)
+    expected = np.polyfit(y, p, 1)
+    assert slope == pytest.approx(expected[0], rel=1e-9, abs=1e-6) and intercept == pytest.approx(expected[1], rel=1e-12)

@@ -7,6 +7,7 @@ compared bit for bit (positions, velocities, every snapshot file, every recorded
 from __future__ import annotations
 
 import errno
+import functools
 import json
 import math
 import os
@@ -194,6 +195,29 @@ def test_a_full_disk_during_the_run_stops_it_with_the_checkpoint_intact(tmp_path
     folder = next((tmp_path / "b").iterdir())
     straight = simulate(s, engine="fast", out=tmp_path / "a")
     assert_same_runs(straight, resume(folder))
+
+
+@pytest.mark.parametrize("in_memory", [True, False])
+def test_an_npz_is_written_whole_or_not_at_all(tmp_path: Path, monkeypatch, in_memory: bool) -> None:
+    # both ways of writing (zipped in memory for a small file, streamed for a large one) give the
+    # same file, and a write that fails leaves the old file and no temporary beside it
+    monkeypatch.setattr(sph.driver.output, "IN_MEMORY", 1 << 30 if in_memory else 0)
+    path = tmp_path / "a.npz"
+    arrays = {"x": np.arange(12.0).reshape(6, 2), "is_wall": np.arange(6) % 2 == 0, "t": np.array(0.5)}
+    sph.driver.output.write_npz(path, **arrays)
+    with np.load(path) as back:
+        assert sorted(back.files) == sorted(arrays) and all(np.array_equal(back[k], a) for k, a in arrays.items())
+    def full_disk(file, **arrays):  # half a zip, then the disk is full
+        (file.write if hasattr(file, "write") else Path(file).write_bytes)(b"PK\x03\x04 half")
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(np, "savez", full_disk)
+    with pytest.raises(OSError, match="No space"):
+        sph.driver.output.write_npz(path, x=np.zeros(3))
+    monkeypatch.undo()
+    with np.load(path) as back:
+        assert np.array_equal(back["x"], arrays["x"])
+    assert [p.name for p in tmp_path.iterdir()] == ["a.npz"]
 
 
 def test_an_unwritable_out_folder_is_a_clear_error(tmp_path: Path, capsys) -> None:
@@ -396,19 +420,21 @@ def test_masked_max_is_the_masked_reduction(values, data):
     assert (math.isnan(old) and math.isnan(new)) or old == new
 
 
-@given(seed=st.integers(0, 2**31), poison=st.sampled_from(["", "a", "rho", "x", "v", "wall_rho"]))
-@settings(max_examples=40, deadline=None)
-def test_the_watchdogs_one_pass_finds_what_numpy_finds(seed: int, poison: str) -> None:
-    """extremes: finiteness over every particle; the fluid's bounding box, max |v|, max |a| and
-    max rho as the NumPy reductions give them (exactly: max is exact); a NaN in a or rho of a fluid
-    particle is the maximum, one in a wall particle's rho is not seen."""
-    from sph.core.state import make_state
+@given(seed=st.integers(0, 2**31), poison=st.sampled_from(["", "a", "rho", "x", "v", "wall_rho", "x_inf", "v_inf"]),
+       dim=st.sampled_from([1, 2, 3]))
+@settings(max_examples=60, deadline=None)
+def test_the_watchdogs_one_pass_finds_what_numpy_finds(seed: int, poison: str, dim: int) -> None:
+    """extremes: finiteness over every particle (NaN and inf); the fluid's bounding box, max |v|, max |a|
+    and max rho as the NumPy reductions give them (exactly: max is exact); a NaN in a or rho of a fluid
+    particle is the maximum, one in a wall particle's rho is not seen; in 1-D, 2-D and 3-D."""
+    from sph.core.state import State
     from sph.driver.watchdog import extremes
 
     rng = np.random.default_rng(seed)
-    state = make_state(scene())
-    state.v[:] = rng.normal(size=state.v.shape)
-    state.a = rng.normal(size=state.x.shape)
+    n = int(rng.integers(2, 300))
+    is_wall = np.arange(n) >= n - int(rng.integers(1, n))  # fluid first, at least one of each
+    state = State(x=rng.normal(size=(n, dim)), v=rng.normal(size=(n, dim)), m=np.ones(n), is_wall=is_wall,
+                  id=np.arange(n), a=rng.normal(size=(n, dim)))
     rho = 1000.0 + rng.normal(size=state.n)
     fluid, wall = np.flatnonzero(state.fluid), np.flatnonzero(state.is_wall)
     k = int(rng.choice(fluid))
@@ -417,14 +443,17 @@ def test_the_watchdogs_one_pass_finds_what_numpy_finds(seed: int, poison: str) -
     elif poison == "rho":
         rho[k] = np.nan
     elif poison:
-        getattr(state, poison)[k, -1] = np.nan
+        getattr(state, poison[0])[k, -1] = np.inf if poison.endswith("inf") else np.nan
     ext = extremes(state, rho)
-    assert ext.finite == (poison not in ("x", "v"))
+    assert ext.finite == (poison[:1] not in ("x", "v"))
     if not ext.finite:
         return
     f = state.fluid
     assert ext.low == tuple(state.x[f].min(axis=0)) and ext.high == tuple(state.x[f].max(axis=0))
-    assert ext.v_max == math.sqrt(np.max(np.einsum("ij,ij->i", state.v, state.v)[f]))
-    a_max = math.sqrt(np.max(np.einsum("ij,ij->i", state.a, state.a)[f]))
+    def squares(u):  # summed over the components left to right, as the pass does
+        return functools.reduce(lambda s, k: s + u[:, k] * u[:, k], range(1, dim), u[:, 0] * u[:, 0])
+
+    assert ext.v_max == math.sqrt(np.max(squares(state.v)[f]))
+    a_max = math.sqrt(np.max(squares(state.a)[f]))
     assert math.isnan(ext.a_max) if poison == "a" else ext.a_max == a_max
     assert math.isnan(ext.rho_max) if poison == "rho" else ext.rho_max == np.max(rho[f])

@@ -74,8 +74,10 @@ class State:
         if other is None or other.x.shape != self.x.shape or any(
                 (getattr(other, k) is None) != (getattr(self, k) is None) for k in self.OPTIONAL):
             return self.copy()
-        for name, array in self.arrays().items():
-            np.copyto(getattr(other, name), array)
+        for name in self.ARRAYS + self.OPTIONAL:  # not through arrays(): its dict costs as much as the copies
+            array = getattr(self, name)
+            if array is not None:
+                np.copyto(getattr(other, name), array)
         other.t, other.step = self.t, self.step
         return other
 

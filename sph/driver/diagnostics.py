@@ -104,6 +104,15 @@ def budget_summary(records: list[dict]) -> dict[str, float]:
     return out
 
 
+def line_fit(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
+    """Least-squares line y = slope x + intercept, about the means (np.polyfit's answer to round-off,
+    without its SVD: a quarter of an output's cost at 1 000 particles)."""
+    xm, ym = x.mean(), y.mean()
+    dx = x - xm
+    slope = float(np.dot(dx, y - ym) / np.dot(dx, dx))
+    return slope, float(ym - slope * xm)
+
+
 def hydrostatic_check(scene: Scene, state: State, p: np.ndarray) -> dict[str, float] | None:
     """Pressure against depth for a scene under gravity: the fitted line p = p_bottom - slope * height.
 
@@ -124,7 +133,7 @@ def hydrostatic_check(scene: Scene, state: State, p: np.ndarray) -> dict[str, fl
     interior = (height > floor + support) & (height < top - support)
     if np.count_nonzero(interior) < 3:
         return None
-    slope, intercept = np.polyfit(height[interior] - floor, p[f][interior], 1)
+    slope, intercept = line_fit(height[interior] - floor, p[f][interior])
     rho0_g_H = scene.fluid.rho0 * g_abs * (top - floor)
     return {"surface_height": float(top - floor), "bottom_pressure": float(intercept),
             "rho0_g_H": float(rho0_g_H), "bottom_pressure_ratio": float(intercept / rho0_g_H),

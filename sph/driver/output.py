@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import errno
+import io
 import json
 import os
 import re
@@ -116,10 +117,21 @@ def json_default(obj: object) -> object:
     raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
 
 
+IN_MEMORY = 1 << 24  # bytes: an .npz up to this size is zipped in memory and written at once
+
+
 def write_npz(path: str | Path, **arrays: np.ndarray) -> None:
+    """An uncompressed .npz, never half-written. NumPy's zip writer makes a small write and a seek
+    per header and array; on a file that cost a 1 200-particle snapshot 1.2 ms, in memory 0.4 ms,
+    so files up to IN_MEMORY bytes are built in memory (a large checkpoint streams to the file)."""
     with atomic_path(path) as tmp:
-        with open(tmp, "wb") as fh:
-            np.savez(fh, **arrays)
+        if sum(np.asarray(a).nbytes for a in arrays.values()) <= IN_MEMORY:
+            buffer = io.BytesIO()
+            np.savez(buffer, **arrays)
+            tmp.write_bytes(buffer.getbuffer())
+        else:
+            with open(tmp, "wb") as fh:
+                np.savez(fh, **arrays)
 
 
 def _vtk_fields(point_data: dict[str, np.ndarray], shape: tuple[int, ...]) -> dict[str, object]:

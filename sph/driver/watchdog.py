@@ -89,32 +89,36 @@ class Extremes(NamedTuple):
 
 
 def _extremes(x, v, a, rho, is_wall):
-    """The one pass behind ``extremes``, compiled (``_compiled_extremes``): a NaN in |a|^2 or rho
-    stays the maximum once met."""
+    """The one pass behind ``extremes``, compiled (``_compiled_extremes``), for d <= 3. Each particle's
+    coordinates are held as scalars (a loop over d with the box in arrays ran at half the speed);
+    (x + v) * 0 is NaN exactly where a component is not finite; a NaN in |a|^2 or rho stays the
+    maximum once met."""
     n, d = x.shape
-    finite = True
-    low, high = np.full(d, np.inf), np.full(d, -np.inf)
+    nan = 0.0
+    l0 = l1 = l2 = np.inf
+    h0 = h1 = h2 = -np.inf
     v2 = a2 = rho_max = 0.0
+    has_a, has_rho = len(a) > 0, len(rho) > 0
     for i in range(n):
-        for k in range(d):
-            finite = finite and math.isfinite(x[i, k]) and math.isfinite(v[i, k])
+        x0, u0 = x[i, 0], v[i, 0]
+        x1, u1 = (x[i, 1], v[i, 1]) if d > 1 else (0.0, 0.0)
+        x2, u2 = (x[i, 2], v[i, 2]) if d > 2 else (0.0, 0.0)
+        nan += (x0 + x1 + x2 + u0 + u1 + u2) * 0.0
         if is_wall[i]:
             continue
-        s = 0.0
-        for k in range(d):
-            low[k] = min(low[k], x[i, k])
-            high[k] = max(high[k], x[i, k])
-            s += v[i, k] * v[i, k]
-        v2 = max(v2, s)
-        if len(a):
+        l0, h0 = min(l0, x0), max(h0, x0)
+        l1, h1 = min(l1, x1), max(h1, x1)
+        l2, h2 = min(l2, x2), max(h2, x2)
+        v2 = max(v2, u0 * u0 + u1 * u1 + u2 * u2)
+        if has_a:
             s = 0.0
             for k in range(d):
                 s += a[i, k] * a[i, k]
             if s > a2 or s != s:
                 a2 = s
-        if len(rho) and (rho[i] > rho_max or rho[i] != rho[i]):
+        if has_rho and (rho[i] > rho_max or rho[i] != rho[i]):
             rho_max = rho[i]
-    return finite, low, high, math.sqrt(v2), math.sqrt(a2), rho_max
+    return nan == 0.0, (l0, l1, l2), (h0, h1, h2), math.sqrt(v2), math.sqrt(a2), rho_max
 
 
 @lru_cache(maxsize=None)
@@ -129,7 +133,8 @@ def extremes(state: State, rho: np.ndarray | None = None) -> Extremes:
     a = state.a if state.a is not None else np.empty((0, state.dim))
     rho = rho if rho is not None else np.empty(0)
     finite, low, high, v_max, a_max, rho_max = _compiled_extremes()(state.x, state.v, a, rho, state.is_wall)
-    return Extremes(bool(finite), tuple(low.tolist()), tuple(high.tolist()), v_max, a_max, rho_max)
+    d = state.dim
+    return Extremes(bool(finite), low[:d], high[:d], v_max, a_max, rho_max)
 
 
 class Watchdog:
