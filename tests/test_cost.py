@@ -202,3 +202,18 @@ def test_a_sweep_on_a_dask_local_cluster(tmp_path, processes):
     results = study.read_results(folder)
     assert len(results) == 2 and all(r["status"] == "ok" for r in results.values())
     assert "Dask cluster" in (folder / "report.md").read_text()
+
+
+@pytest.mark.slow
+def test_the_hydrostatic_table_reaches_three_tenths_of_a_percent(tmp_path):
+    # the accuracy issue's target for `sph cost hydrostatic --budget 30`: a configuration within the
+    # budget at or below 0.3 % (measured: Fourtakas's set 0.27 % in 14 s, Antuono's 0.092 % in 18 s,
+    # two points at a time); here only the two delta-SPH sets at dx 0.025, h/dx 2, where the full sweep found them
+    _, a = co.cost("hydrostatic", 30, resolutions=[0.025], kernels=["wendland_c2"], h_over_dx=[2.0],
+                   integrators=["symplectic_euler"], cfls=[1.0], reference=False,
+                   remedies=["delta_sph_damped", "delta_sph_antuono_damped"], workers=2, out=tmp_path,
+                   log=lambda *a: None)
+    level = {c["level"]: c["row"] for c in a["cheapest"]}[0.003]
+    assert level is not None and level["error"] < 0.003 and level["wall_s"] <= 30
+    errors = {r["remedy"]: r["error"] for r in a["rows"]}
+    assert errors["delta_sph_antuono_damped"] < 0.5 * errors["delta_sph_damped"]  # 0.092 % against 0.27 %
