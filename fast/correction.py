@@ -19,37 +19,57 @@ from sph.fast.kernels import shape
 
 
 @numba.njit(cache=True, inline="always")
-def invert(M, DIM, L, i):
-    """L[i] = M^(-1) (row-major DIM x DIM in a 9-vector) if |det M| >= CORRECTION_MIN_DET, else I."""
-    for k in range(9):
-        L[i, k] = 0.0
+def identity(DIM):
+    """The DIM x DIM identity as a row-major 9-tuple (zeros beyond DIM)."""
+    z = 0.0
+    return (1.0, z, z, z, 1.0 if DIM > 1 else z, z, z, z, 1.0 if DIM > 2 else z)
+
+
+@numba.njit(cache=True, inline="always")
+def inverse(m00, m01, m02, m11, m12, m22, DIM):
+    """M^(-1) of the symmetric DIM x DIM matrix M as a row-major 9-tuple if |det M| >= CORRECTION_MIN_DET,
+    else the identity."""
+    z = 0.0
     if DIM == 1:
-        det = M[0]
+        if abs(m00) >= CORRECTION_MIN_DET:
+            return (1.0 / m00, z, z, z, z, z, z, z, z)
+        return identity(DIM)
+    if DIM == 2:
+        det = m00 * m11 - m01 * m01
         if abs(det) >= CORRECTION_MIN_DET:
-            L[i, 0] = 1.0 / det
-            return
-    elif DIM == 2:
-        det = M[0] * M[4] - M[1] * M[3]
-        if abs(det) >= CORRECTION_MIN_DET:
-            L[i, 0], L[i, 1] = M[4] / det, -M[1] / det
-            L[i, 3], L[i, 4] = -M[3] / det, M[0] / det
-            return
-    else:
-        c00 = M[4] * M[8] - M[5] * M[7]
-        c01 = M[5] * M[6] - M[3] * M[8]
-        c02 = M[3] * M[7] - M[4] * M[6]
-        det = M[0] * c00 + M[1] * c01 + M[2] * c02
-        if abs(det) >= CORRECTION_MIN_DET:
-            L[i, 0], L[i, 3], L[i, 6] = c00 / det, c01 / det, c02 / det
-            L[i, 1] = (M[2] * M[7] - M[1] * M[8]) / det
-            L[i, 4] = (M[0] * M[8] - M[2] * M[6]) / det
-            L[i, 7] = (M[1] * M[6] - M[0] * M[7]) / det
-            L[i, 2] = (M[1] * M[5] - M[2] * M[4]) / det
-            L[i, 5] = (M[2] * M[3] - M[0] * M[5]) / det
-            L[i, 8] = (M[0] * M[4] - M[1] * M[3]) / det
-            return
-    for k in range(DIM):
-        L[i, 4 * k] = 1.0
+            return (m11 / det, -m01 / det, z, -m01 / det, m00 / det, z, z, z, z)
+        return identity(DIM)
+    c00 = m11 * m22 - m12 * m12
+    c01 = m12 * m02 - m01 * m22
+    c02 = m01 * m12 - m11 * m02
+    det = m00 * c00 + m01 * c01 + m02 * c02
+    if abs(det) >= CORRECTION_MIN_DET:
+        c11 = m00 * m22 - m02 * m02
+        c12 = m01 * m02 - m00 * m12
+        c22 = m00 * m11 - m01 * m01
+        return (c00 / det, c01 / det, c02 / det, c01 / det, c11 / det, c12 / det, c02 / det, c12 / det, c22 / det)
+    return identity(DIM)
+
+
+@numba.njit(cache=True, inline="always")
+def moments_pair(M, dW_r, d0, d1, d2):
+    """M_i += V_j x_ji (x) gradW_ij = -V_j W'/r x_ij (x) x_ij, its six entries; dW_r = V_j W'/r."""
+    m00, m01, m02, m11, m12, m22 = M
+    return (m00 - dW_r * d0 * d0, m01 - dW_r * d0 * d1, m02 - dW_r * d0 * d2,
+            m11 - dW_r * d1 * d1, m12 - dW_r * d1 * d2, m22 - dW_r * d2 * d2)
+
+
+@numba.njit(cache=True, inline="always")
+def gradient_pair(g, f, d0, d1, d2):
+    """g_i += (rho_j - rho_i) V_j gradW_ij = f x_ij, f = (rho_j - rho_i) V_j W'/r."""
+    return (g[0] + f * d0, g[1] + f * d1, g[2] + f * d2)
+
+
+@numba.njit(cache=True, inline="always")
+def apply(L, g):
+    """L g for a row-major 9-tuple L: Antuono's G_i = L_i g_i."""
+    return (L[0] * g[0] + L[1] * g[1] + L[2] * g[2], L[3] * g[0] + L[4] * g[1] + L[5] * g[2],
+            L[6] * g[0] + L[7] * g[1] + L[8] * g[2])
 
 
 def compile_correction(flags: Flags, gradient: bool = False) -> Callable:
@@ -68,8 +88,8 @@ def compile_correction(flags: Flags, gradient: bool = False) -> Callable:
         h, norm, support2 = params.h, params.norm, params.support2
         grad_norm = norm / (h * h)
         for i in prange(len(V)):
-            m00 = m01 = m02 = m11 = m12 = m22 = 0.0
-            g0 = g1 = g2 = 0.0
+            M = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+            g = (0.0, 0.0, 0.0)
             if not is_wall[i]:
                 for t in range(offsets[i], offsets[i + 1]):
                     j = neighbours[t]
@@ -79,27 +99,15 @@ def compile_correction(flags: Flags, gradient: bool = False) -> Callable:
                     if r2 >= support2:
                         continue
                     dW_r = V[j] * shape(math.sqrt(r2) / h, KERNEL, DIM)[1] * grad_norm  # V_j W'/r
-                    # V_j x_ji (x) gradW_ij = -V_j W'/r x_ij (x) x_ij
-                    m00 -= dW_r * d0 * d0
-                    m01 -= dW_r * d0 * d1
-                    m02 -= dW_r * d0 * d2
-                    m11 -= dW_r * d1 * d1
-                    m12 -= dW_r * d1 * d2
-                    m22 -= dW_r * d2 * d2
-                    if GRADIENT:  # (rho_j - rho_i) V_j gradW_ij, gradW_ij = W'/r x_ij
-                        f = (rho[j] - rho[i]) * dW_r
-                        g0 += f * d0
-                        g1 += f * d1
-                        g2 += f * d2
-                invert((m00, m01, m02, m01, m11, m12, m02, m12, m22), DIM, L, i)
+                    M = moments_pair(M, dW_r, d0, d1, d2)
+                    if GRADIENT:
+                        g = gradient_pair(g, (rho[j] - rho[i]) * dW_r, d0, d1, d2)
+                L_i = inverse(M[0], M[1], M[2], M[3], M[4], M[5], DIM)
             else:
-                for k in range(9):
-                    L[i, k] = 0.0
-                for k in range(DIM):
-                    L[i, 4 * k] = 1.0
+                L_i = identity(DIM)
+            for k in range(9):
+                L[i, k] = L_i[k]
             if GRADIENT:
-                G[i, 0] = L[i, 0] * g0 + L[i, 1] * g1 + L[i, 2] * g2
-                G[i, 1] = L[i, 3] * g0 + L[i, 4] * g1 + L[i, 5] * g2
-                G[i, 2] = L[i, 6] * g0 + L[i, 7] * g1 + L[i, 8] * g2
+                G[i, 0], G[i, 1], G[i, 2] = apply(L_i, g)
 
     return correction

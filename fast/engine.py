@@ -9,6 +9,7 @@ the scene names are compiled in; the numbers travel as one ``Params``.
 from __future__ import annotations
 
 from dataclasses import replace
+from typing import NamedTuple
 
 import numpy as np
 from numba import prange
@@ -52,6 +53,16 @@ def _permute(array: np.ndarray, order: np.ndarray) -> np.ndarray:
     return array[order]
 
 
+class Fused(NamedTuple):
+    """What the forces pass also took at its positions, for the step to reuse (None where not fused):
+    the particle shift's sums (leapfrog) and Antuono's density gradients (the Euler schemes)."""
+    shift_sums: np.ndarray | None
+    gradient: np.ndarray | None
+
+
+NOT_FUSED = Fused(None, None)
+
+
 class FastEngine:
     """Numba cell-list engine; same interface as the reference: evaluate, step, interpolate."""
 
@@ -74,7 +85,8 @@ class FastEngine:
         self.skin = SKIN * self.support
         self._no_correction = np.zeros((1, 9))  # the forces' L argument without kernel correction
         self._none = np.zeros((1, 3))  # an output array a scene without the effect never writes
-        self._shift_sums: np.ndarray | None = None  # the shift's sums of the latest acceleration (shift_fused)
+        self._fused = NOT_FUSED  # what the latest acceleration's forces pass also took (used once)
+        self._fused_list = -1    # the neighbour list (its rebuild count) those were taken over
         self.book = WorkBook(scene_work_terms(scene.effects, scene.walls is not None))  # the energy budget (sph/core/budget.py)
         self._cache: dict | None = None
         self.rebuilds = 0
@@ -165,7 +177,6 @@ class FastEngine:
             passes.walls(state.x, state.v, rho, p, state.is_wall, offsets, neighbours, self.box, g, params, v)
         V, p_over_rho2 = np.empty(n), np.empty(n)
         passes.per_particle(state.m, rho, p, V, p_over_rho2)
-        drho = self._density_rate(state, offsets, neighbours, rho, V, g)[0] if with_rate and flags.continuity else None
         a = np.empty((n, dim))
         a_visc = np.empty((n, dim)) if flags.viscosity else self._none
         a_wall = np.empty((n, dim)) if flags.walls else self._none
@@ -176,23 +187,31 @@ class FastEngine:
         if flags.damping:
             params = params._replace(zeta=velocity_damping_rate(state.t, self.damping.rate, self.damping.duration))
         shift_sums = np.empty((n, SUMS)) if flags.shift_fused else self._none
+        gradient = np.empty((n, 3)) if flags.gradient_fused else None
         passes.forces(state.x, v, state.m, rho, p, V, p_over_rho2, state.is_wall, offsets, neighbours,
-                      self.box, g, params, L, a, a_visc, a_wall, shift_sums)
+                      self.box, g, params, L, a, a_visc, a_wall, shift_sums,
+                      gradient if flags.gradient_fused else self._none)
+        drho = (self._density_rate(state, offsets, neighbours, rho, V, g, gradient)[0]
+                if with_rate and flags.continuity else None)
         shares = {}  # the energy budget's: the viscosity's and the walls' shares of a
         if flags.viscosity:
             shares["viscosity"] = a_visc
         if flags.walls:
             shares["walls"] = a_wall
-        return rho, p, a, drho, shares, (shift_sums if flags.shift_fused else None)
+        return rho, p, a, drho, shares, Fused(shift_sums if flags.shift_fused else None, gradient)
 
-    def _density_rate(self, state: State, offsets, neighbours, rho, V, g) -> tuple[np.ndarray, np.ndarray | None]:
-        """d rho/dt and, with density diffusion, its diffusion term D alone."""
+    def _density_rate(self, state: State, offsets, neighbours, rho, V, g,
+                      G: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:
+        """d rho/dt and, with density diffusion, its diffusion term D alone; Antuono's gradients ``G``
+        where the forces pass took them at these positions (gradient_fused), else by their own pass."""
         drho = np.empty(state.n)
         D = np.empty(state.n) if self.flags.diffusion else self._none[0]
-        G = self._none
-        if self.flags.diffusion == ANTUONO:  # the renormalised density gradients, over fluid neighbours
+        if self.flags.diffusion != ANTUONO:
+            G = self._none
+        elif G is None:  # the renormalised density gradients, over fluid neighbours
             L, G = np.empty((state.n, 9)), np.empty((state.n, 3))
-            self.passes.density_gradient(state.x, V, rho, state.is_wall, offsets, neighbours, self.box, self.params, L, G)
+            self.passes.density_gradient(state.x, V, rho, state.is_wall, offsets, neighbours, self.box, self.params,
+                                         L, G)
         self.passes.continuity(state.x, state.v, state.m, rho, V, state.is_wall, offsets, neighbours, self.box,
                                g, self.params, G, drho, D)
         return drho, (D if self.flags.diffusion else None)
@@ -200,8 +219,10 @@ class FastEngine:
     def acceleration(self, state: State) -> np.ndarray:
         """Steps 1-3; may sort the state into cell order first (the caller re-reads its arrays). The
         energy budget is given the shares of the viscosity and of the damped start. With shift_fused the
-        shift's sums at these positions are kept for ``step`` (leapfrog's a^(n+1) is its last evaluation)."""
-        rho, _, a, _, shares, self._shift_sums = self._rates(state, *self._neighbours(state))
+        shift's sums at these positions are kept for ``step`` (leapfrog's a^(n+1) is its last evaluation),
+        with gradient_fused Antuono's gradients for the ``density_rate`` that follows at these positions."""
+        rho, _, a, _, shares, self._fused = self._rates(state, *self._neighbours(state))
+        self._fused_list = self.rebuilds
         self.last_rho = rho  # for the run driver's watchdog
         self.book.forces(self._power_sums(state, a, shares))
         return a
@@ -222,13 +243,20 @@ class FastEngine:
             out["damped_start"] = (power, drift)
         return out
 
+    def _take_fused(self) -> Fused:
+        """The latest forces pass's by-products, once, and only while the list (and so the particles'
+        order) is the one they were taken over; a caller that moved the particles since must not ask."""
+        fused, self._fused = self._fused, NOT_FUSED
+        return fused if self._fused_list == self.rebuilds else NOT_FUSED
+
     def density_rate(self, state: State) -> np.ndarray:
         """d rho/dt of the continuity equation at the state as it is (the integrators call it with the
         updated velocity); may sort the state first, like ``acceleration``. With density diffusion the
         energy budget is given its power sum_i m_i (p_i / rho_i^2) D_i."""
         offsets, neighbours = self._neighbours(state)
+        gradient = self._take_fused().gradient
         drho, D = self._density_rate(state, offsets, neighbours, state.rho, state.m / state.rho,
-                                     gravity_ramp(state.t, self.ramp) * self.g)
+                                     gravity_ramp(state.t, self.ramp) * self.g, gradient)
         if D is not None:
             p = np.zeros(state.n)
             self.passes.pressure(state.rho, self.params, p)
@@ -296,8 +324,8 @@ class FastEngine:
         self.integrator(state, dt, self.acceleration, self.density_rate if self.flags.continuity else None,
                         self.lower, self.box, self.book)
         if self.flags.shifting:
-            sums, self._shift_sums = self._shift_sums, None  # leapfrog's a^(n+1) took them here (shift_fused)
-            if sums is None or len(sums) != state.n:
+            sums = self._take_fused().shift_sums  # leapfrog's a^(n+1) took them here (shift_fused)
+            if sums is None:
                 sums = self._sums(state, *self._neighbours(state))
             dr = self._shift(state, dt, sums)
             if self.flags.gravity:  # the shift's work: the potential energy it moves, -sum_i m_i dr_i . g

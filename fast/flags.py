@@ -46,6 +46,8 @@ class Flags(NamedTuple):
     shifting: bool     # particle shifting after each step
     shift_fused: bool  # the shift's sums taken by the forces pass (leapfrog: a^(n+1) is at x^(n+1), where the shift is taken)
     walls: bool        # wall particles under a pressure: the forces pass gives their share (energy budget)
+    gradient_fused: bool  # Antuono's density gradient taken by the forces pass (the Euler schemes take the density
+                          # rate at the forces' positions and densities)
 
 
 class Params(NamedTuple):
@@ -82,7 +84,9 @@ def flags_for(scene: Scene) -> Flags:
                  correction=effects.kernel_correction is not None and pressure is not None,
                  shifting=effects.particle_shifting is not None,
                  shift_fused=effects.particle_shifting is not None and scene.time.integrator == "leapfrog",
-                 walls=scene.walls is not None and pressure is not None)
+                 walls=scene.walls is not None and pressure is not None,
+                 gradient_fused=bool(diffusion and diffusion.model == "antuono")
+                 and scene.time.integrator in ("symplectic_euler", "explicit_euler"))
 
 
 def params_for(scene: Scene) -> Params:

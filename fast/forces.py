@@ -18,6 +18,7 @@ from typing import Callable
 import numba
 from numba import prange
 
+from sph.fast.correction import apply, gradient_pair, inverse, moments_pair
 from sph.fast.flags import ARTIFICIAL, FASTMATH, LAPLACIAN, MORRIS, Flags
 from sph.fast.geometry import components, separation
 from sph.fast.jit import loop
@@ -116,16 +117,19 @@ def compile_forces(flags: Flags) -> Callable:
     PX, PY, PZ = flags.periodic
     LECTURE, PRESSURE, GRAVITY, VISCOSITY = flags.lecture, flags.pressure, flags.gravity, flags.viscosity
     DAMPING, CORRECTION, WALLS, SHIFT = flags.damping, flags.correction, flags.walls, flags.shift_fused
+    GRADIENT = flags.gradient_fused
 
     @loop(fastmath=FASTMATH)
     def forces(x, v, m, rho, p, V, p_over_rho2, is_wall, offsets, neighbours, box, g, params, L, a, a_visc, a_wall,
-               shift_sums):
+               shift_sums, G):
         """a_i = gravity + pressure term + viscosity term for every fluid particle i, 0 for walls
         (``v`` holds the velocities the wall model gives the wall particles; ``L`` the kernel
         correction matrices, used with CORRECTION only: the pressure term along L_i x_ij); with a
         viscosity, ``a_visc`` gets its share of a_i, and with wall particles ``a_wall`` the walls' own share
         of the pressure term (the energy budget's, sph/core/budget.py); with SHIFT, ``shift_sums`` the particle
-        shift's sums at these positions (fast/shifting.py), which saves the shift its own pass."""
+        shift's sums at these positions (fast/shifting.py), which saves the shift its own pass; with
+        GRADIENT, ``G`` Antuono's renormalised density gradient over the fluid neighbours
+        (fast/correction.py), which saves the density rate at these positions its own pass."""
         h, norm, support2 = params.h, params.norm, params.support2
         mu, alpha, c0 = params.mu, params.alpha, params.c0
         grad_norm = norm / (h * h)  # W'/r = C_d / h^(d+2) * (w'/q)
@@ -146,7 +150,12 @@ def compile_forces(flags: Flags) -> Callable:
             q1 = 0.0
             q2 = 0.0
             fill = m[i] * inv_rho0 * w_self if SHIFT else 0.0
+            M_f = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # Antuono's moments and gradient sum, fluid neighbours
+            g_f = (0.0, 0.0, 0.0)
             if is_wall[i]:
+                if GRADIENT:
+                    for comp in range(3):
+                        G[i, comp] = 0.0
                 if SHIFT:
                     for comp in range(SUMS):
                         shift_sums[i, comp] = 0.0
@@ -226,6 +235,12 @@ def compile_forces(flags: Flags) -> Callable:
                     q1 += c_s * d1
                     q2 += c_s * d2
                     fill += f_s
+                if GRADIENT and not is_wall[j]:
+                    dW_V = V[j] * dW_r
+                    M_f = moments_pair(M_f, dW_V, d0, d1, d2)
+                    g_f = gradient_pair(g_f, (rho_j - rho_i) * dW_V, d0, d1, d2)
+            if GRADIENT:
+                G[i, 0], G[i, 1], G[i, 2] = apply(inverse(M_f[0], M_f[1], M_f[2], M_f[3], M_f[4], M_f[5], DIM), g_f)
             if GRAVITY:
                 g0, g1, g2 = gravity(g)
                 a0 += g0

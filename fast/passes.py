@@ -1,7 +1,8 @@
 """The fast engine's passes for one set of flags, composed once per ``Flags`` value: density
 (lecture step 1), EOS (step 2), Adami walls, per-particle volumes, the continuity equation (with
-continuity density), the kernel correction matrices, forces (step 3), the particle shift's sums
-after a step (unless the forces pass takes them) and the step-6 interpolation, as gather loops
+continuity density), the kernel correction matrices and Antuono's density gradients (unless the
+forces pass takes them), forces (step 3), the particle shift's sums after a step (unless the forces
+pass takes them) and the step-6 interpolation, as gather loops
 parallel over particles (no atomics).
 
 Every flag is a closure constant of the loops, so Numba/LLVM remove the branches of effects the
@@ -35,7 +36,7 @@ class Passes(NamedTuple):
     correction: Callable    # (x, V, rho, is_wall, offsets, neighbours, box, params, L, G): L (rho, G unused)
     density_gradient: Callable  # Antuono's: the same arguments; L and G over the fluid neighbours
     forces: Callable        # (x, v, m, rho, p, V, p_over_rho2, is_wall, offsets, neighbours, box, g, params, L, a, a_visc,
-                            #  a_wall, shift_sums)
+                            #  a_wall, shift_sums, G)
     interpolate: Callable   # (points, x, V, values, cell_lower, edge, count, start, periodic, box, params, out, shepard)
     shift_sums: Callable    # (x, m, is_wall, offsets, neighbours, box, params, sums)
     displacement: Callable  # the shift from its sums: (sums, is_wall, scale, dr)

@@ -166,10 +166,45 @@ def test_the_forces_pass_takes_the_same_shift_sums_as_their_own_pass(config):
     assert engine.flags.shift_fused
     state = _random_state(scene, 0.3, 0.2, 0.5, seed=11)
     engine.acceleration(state)  # sorts the state into cell order, takes the sums
-    fused = engine._shift_sums
+    fused = engine._fused.shift_sums
     alone = engine._sums(state, *engine._neighbours(state))
     assert np.any(fused[:, :scene.dim] != 0.0) and np.all(fused[~state.is_wall, 3] > 0.0)
     np.testing.assert_allclose(fused, alone, rtol=1e-12, atol=1e-12 * np.abs(alone).max())
+
+
+ANTUONO_EULER = [dict(dim=2, kernel="wendland_c2", formulation="monaghan", periodic=False, viscosity="artificial",
+                      walls="adami", gravity=True, diffusion="antuono"),
+                 dict(dim=3, kernel="wendland_c2", formulation="monaghan", periodic=True, viscosity="morris", walls=None,
+                      gravity=False, diffusion="antuono")]
+
+
+@pytest.mark.parametrize("integrator", ["symplectic_euler", "explicit_euler"])
+@pytest.mark.parametrize("config", ANTUONO_EULER, ids=["2d_adami", "3d_periodic"])
+def test_the_forces_pass_takes_antuonos_gradients_for_the_euler_schemes(config, integrator):
+    """With the Euler schemes the density rate is taken at the forces' positions and densities, so
+    Antuono's renormalised gradients come from the forces pass (Flags.gradient_fused): the gradients of
+    their own pass to round-off, and the engines still agree over 20 steps (leapfrog keeps the pass)."""
+    table = _table(**config)
+    table["time"]["integrator"] = integrator
+    scene = sph.parse_scene(table)
+    engine = make_engine("fast", scene)
+    assert engine.flags.gradient_fused
+    state = _random_state(scene, 0.3, 0.2, 0.5, seed=13)
+    state.rho = state.m / (scene.discretisation.dx ** scene.dim) * (1 + 0.01 * np.sin(7 * state.x[:, -1]))
+    engine.acceleration(state)  # sorts the state into cell order, takes the gradients
+    fused = engine._fused.gradient
+    offsets, neighbours = engine._neighbours(state)
+    L, alone = np.empty((state.n, 9)), np.empty((state.n, 3))
+    rates = engine._rates(state, offsets, neighbours)  # the densities and volumes the forces pass saw
+    V = state.m / rates[0]
+    engine.passes.density_gradient(state.x, V, rates[0], state.is_wall, offsets, neighbours, engine.box,
+                                   engine.params, L, alone)
+    assert np.any(alone[~state.is_wall, :scene.dim] != 0.0)
+    np.testing.assert_allclose(fused, alone, rtol=1e-12, atol=1e-12 * np.abs(alone).max())
+    leapfrog = {**table, "time": {**table["time"], "integrator": "leapfrog"}}
+    assert not make_engine("fast", sph.parse_scene(leapfrog)).flags.gradient_fused
+    result = crosscheck(scene, _random_state(scene, 0.3, 0.2, 0.5, seed=7), steps=20)
+    assert result.passed, result.as_dict()
 
 
 @pytest.mark.slow
