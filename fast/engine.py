@@ -145,6 +145,7 @@ class FastEngine:
         """Rebuild the checkpoint's neighbour list, so that a resumed run sums pairs in the same
         order as the uninterrupted one. The list's positions are already in cell order, so the
         (stable) cell sort of the rebuild leaves the order as it was."""
+        self._fused = NOT_FUSED  # taken over another list, if any
         if "list_x" not in data:
             self._cache = None
             return
@@ -158,8 +159,8 @@ class FastEngine:
     # -- steps 1-3 ------------------------------------------------------------------------------
     def _rates(self, state: State, offsets, neighbours, with_rate: bool = False):
         """rho, p, a, (with_rate and continuity density) d rho/dt, the shares of a that the energy budget
-        books (the viscosity's, the walls', by name) and (shift_fused) the particle shift's sums, of the
-        (cell-sorted) state over the neighbour list."""
+        books (the viscosity's, the walls', by name) and what the forces pass also took (``Fused``: the
+        particle shift's sums, Antuono's gradients), of the (cell-sorted) state over the neighbour list."""
         passes, params, flags = self.passes, self.params, self.flags
         n, dim = state.x.shape
         g = gravity_ramp(state.t, self.ramp) * self.g
@@ -190,7 +191,7 @@ class FastEngine:
         gradient = np.empty((n, 3)) if flags.gradient_fused else None
         passes.forces(state.x, v, state.m, rho, p, V, p_over_rho2, state.is_wall, offsets, neighbours,
                       self.box, g, params, L, a, a_visc, a_wall, shift_sums,
-                      gradient if flags.gradient_fused else self._none)
+                      gradient if gradient is not None else self._none)
         drho = (self._density_rate(state, offsets, neighbours, rho, V, g, gradient)[0]
                 if with_rate and flags.continuity else None)
         shares = {}  # the energy budget's: the viscosity's and the walls' shares of a

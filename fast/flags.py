@@ -85,6 +85,8 @@ def flags_for(scene: Scene) -> Flags:
                  shifting=effects.particle_shifting is not None,
                  shift_fused=effects.particle_shifting is not None and scene.time.integrator == "leapfrog",
                  walls=scene.walls is not None and pressure is not None,
+                 # the integrators whose density rate is at the forces' positions (fast/integrate.py); any
+                 # other keeps the gradient's own pass
                  gradient_fused=bool(diffusion and diffusion.model == "antuono")
                  and scene.time.integrator in ("symplectic_euler", "explicit_euler"))
 

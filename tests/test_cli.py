@@ -348,3 +348,19 @@ def test_the_hydrostatic_checks_line_is_polyfits(seed: int) -> None:
     slope, intercept = line_fit(y, p)
     expected = np.polyfit(y, p, 1)
     assert slope == pytest.approx(expected[0], rel=1e-9, abs=1e-6) and intercept == pytest.approx(expected[1], rel=1e-12)
+
+
+def test_the_hydrostatic_check_needs_two_layers_to_fit_a_line() -> None:
+    # a column whose interior (one support from floor and surface) is a single layer: no line, no NaN
+    from sph.core.state import State
+    from sph.driver.diagnostics import hydrostatic_check
+
+    scene = sph.load_scene(Path(__file__).resolve().parent.parent / "scenes" / "hydrostatic_2d.toml")
+    dx, support = scene.discretisation.dx, scene.discretisation.support
+    top = 2 * support + dx
+    y = np.repeat([0.0, 0.5 * top, top], 4)
+    x = np.column_stack([np.tile(np.arange(4) * dx, 3), y])
+    state = State(x=x, v=np.zeros_like(x), m=np.ones(12), is_wall=np.zeros(12, bool), id=np.arange(12))
+    assert hydrostatic_check(scene, state, 1000.0 * (top - y)) is None
+    x[4:8, 1] += 0.1 * dx * np.arange(4)  # two heights inside: a line
+    assert hydrostatic_check(scene, state, 1000.0 * (top - x[:, 1]))["slope_ratio"] > 0

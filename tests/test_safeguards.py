@@ -420,13 +420,14 @@ def test_masked_max_is_the_masked_reduction(values, data):
     assert (math.isnan(old) and math.isnan(new)) or old == new
 
 
-@given(seed=st.integers(0, 2**31), poison=st.sampled_from(["", "a", "rho", "x", "v", "wall_rho", "x_inf", "v_inf"]),
+@given(seed=st.integers(0, 2**31), poison=st.sampled_from(["", "a", "rho", "x", "v", "wall_rho", "x_inf", "v_inf", "huge"]),
        dim=st.sampled_from([1, 2, 3]))
 @settings(max_examples=60, deadline=None)
 def test_the_watchdogs_one_pass_finds_what_numpy_finds(seed: int, poison: str, dim: int) -> None:
     """extremes: finiteness over every particle (NaN and inf); the fluid's bounding box, max |v|, max |a|
     and max rho as the NumPy reductions give them (exactly: max is exact); a NaN in a or rho of a fluid
-    particle is the maximum, one in a wall particle's rho is not seen; in 1-D, 2-D and 3-D."""
+    particle is the maximum, one in a wall particle's rho is not seen; coordinates whose sum overflows
+    are still finite; in 1-D, 2-D and 3-D."""
     from sph.core.state import State
     from sph.driver.watchdog import extremes
 
@@ -442,6 +443,9 @@ def test_the_watchdogs_one_pass_finds_what_numpy_finds(seed: int, poison: str, d
         rho[wall[0]] = np.nan
     elif poison == "rho":
         rho[k] = np.nan
+    elif poison == "huge":  # finite, though their sum overflows
+        state.x[k] = 1e308
+        state.v[k] = 1e308
     elif poison:
         getattr(state, poison[0])[k, -1] = np.inf if poison.endswith("inf") else np.nan
     ext = extremes(state, rho)
@@ -450,8 +454,10 @@ def test_the_watchdogs_one_pass_finds_what_numpy_finds(seed: int, poison: str, d
         return
     f = state.fluid
     assert ext.low == tuple(state.x[f].min(axis=0)) and ext.high == tuple(state.x[f].max(axis=0))
-    def squares(u):  # summed over the components left to right, as the pass does
-        return functools.reduce(lambda s, k: s + u[:, k] * u[:, k], range(1, dim), u[:, 0] * u[:, 0])
+
+    def squares(u):  # summed over the components left to right, as the pass does (1e308 squared: inf)
+        with np.errstate(over="ignore"):
+            return functools.reduce(lambda s, k: s + u[:, k] * u[:, k], range(1, dim), u[:, 0] * u[:, 0])
 
     assert ext.v_max == math.sqrt(np.max(squares(state.v)[f]))
     a_max = math.sqrt(np.max(squares(state.a)[f]))

@@ -131,7 +131,7 @@ def hydrostatic_check(scene: Scene, state: State, p: np.ndarray) -> dict[str, fl
     dx, support = scene.discretisation.dx, scene.discretisation.support
     floor, top = height.min() - 0.5 * dx, height.max() + 0.5 * dx
     interior = (height > floor + support) & (height < top - support)
-    if np.count_nonzero(interior) < 3:
+    if np.count_nonzero(interior) < 3 or np.ptp(height[interior]) == 0.0:  # no line through one layer
         return None
     slope, intercept = line_fit(height[interior] - floor, p[f][interior])
     rho0_g_H = scene.fluid.rho0 * g_abs * (top - floor)

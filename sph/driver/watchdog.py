@@ -91,10 +91,10 @@ class Extremes(NamedTuple):
 def _extremes(x, v, a, rho, is_wall):
     """The one pass behind ``extremes``, compiled (``_compiled_extremes``), for d <= 3. Each particle's
     coordinates are held as scalars (a loop over d with the box in arrays ran at half the speed);
-    (x + v) * 0 is NaN exactly where a component is not finite; a NaN in |a|^2 or rho stays the
-    maximum once met."""
+    the sum of x * 0 over the components is NaN exactly where one is not finite (each product first: a
+    sum of large finite coordinates could overflow); a NaN in |a|^2 or rho stays the maximum once met."""
     n, d = x.shape
-    nan = 0.0
+    poison = 0.0
     l0 = l1 = l2 = np.inf
     h0 = h1 = h2 = -np.inf
     v2 = a2 = rho_max = 0.0
@@ -103,7 +103,7 @@ def _extremes(x, v, a, rho, is_wall):
         x0, u0 = x[i, 0], v[i, 0]
         x1, u1 = (x[i, 1], v[i, 1]) if d > 1 else (0.0, 0.0)
         x2, u2 = (x[i, 2], v[i, 2]) if d > 2 else (0.0, 0.0)
-        nan += (x0 + x1 + x2 + u0 + u1 + u2) * 0.0
+        poison += x0 * 0.0 + x1 * 0.0 + x2 * 0.0 + u0 * 0.0 + u1 * 0.0 + u2 * 0.0
         if is_wall[i]:
             continue
         l0, h0 = min(l0, x0), max(h0, x0)
@@ -118,7 +118,7 @@ def _extremes(x, v, a, rho, is_wall):
                 a2 = s
         if has_rho and (rho[i] > rho_max or rho[i] != rho[i]):
             rho_max = rho[i]
-    return nan == 0.0, (l0, l1, l2), (h0, h1, h2), math.sqrt(v2), math.sqrt(a2), rho_max
+    return poison == 0.0, (l0, l1, l2), (h0, h1, h2), math.sqrt(v2), math.sqrt(a2), rho_max
 
 
 @lru_cache(maxsize=None)
