@@ -54,8 +54,8 @@ def _permute(array: np.ndarray, order: np.ndarray) -> np.ndarray:
 
 
 class Fused(NamedTuple):
-    """What the forces pass also took at its positions, for the step to reuse (None where not fused):
-    the particle shift's sums (leapfrog) and Antuono's density gradients (the Euler schemes)."""
+    """What the forces pass also took at its positions, for the step to reuse (None where not taken):
+    the particle shift's sums (always, with shifting) and Antuono's density gradients (the Euler schemes)."""
     shift_sums: np.ndarray | None
     gradient: np.ndarray | None
 
@@ -187,7 +187,7 @@ class FastEngine:
             passes.correction(state.x, V, rho, state.is_wall, offsets, neighbours, self.box, params, L, self._none)
         if flags.damping:
             params = params._replace(zeta=velocity_damping_rate(state.t, self.damping.rate, self.damping.duration))
-        shift_sums = np.empty((n, SUMS)) if flags.shift_fused else self._none
+        shift_sums = np.empty((n, SUMS)) if flags.shifting else self._none
         gradient = np.empty((n, 3)) if flags.gradient_fused else None
         passes.forces(state.x, v, state.m, rho, p, V, p_over_rho2, state.is_wall, offsets, neighbours,
                       self.box, g, params, L, a, a_visc, a_wall, shift_sums,
@@ -199,7 +199,7 @@ class FastEngine:
             shares["viscosity"] = a_visc
         if flags.walls:
             shares["walls"] = a_wall
-        return rho, p, a, drho, shares, Fused(shift_sums if flags.shift_fused else None, gradient)
+        return rho, p, a, drho, shares, Fused(shift_sums if flags.shifting else None, gradient)
 
     def _density_rate(self, state: State, offsets, neighbours, rho, V, g,
                       G: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:
@@ -219,8 +219,8 @@ class FastEngine:
 
     def acceleration(self, state: State) -> np.ndarray:
         """Steps 1-3; may sort the state into cell order first (the caller re-reads its arrays). The
-        energy budget is given the shares of the viscosity and of the damped start. With shift_fused the
-        shift's sums at these positions are kept for ``step`` (leapfrog's a^(n+1) is its last evaluation),
+        energy budget is given the shares of the viscosity and of the damped start. With shifting the
+        shift's sums at these positions are kept for ``step`` (the step's last evaluation gives them),
         with gradient_fused Antuono's gradients for the ``density_rate`` that follows at these positions."""
         rho, _, a, _, shares, self._fused = self._rates(state, *self._neighbours(state))
         self._fused_list = self.rebuilds
@@ -244,18 +244,19 @@ class FastEngine:
             out["damped_start"] = (power, drift)
         return out
 
-    def _take_fused(self) -> Fused:
-        """The latest forces pass's by-products, once, and only while the list (and so the particles'
-        order) is the one they were taken over; a caller that moved the particles since must not ask."""
-        fused, self._fused = self._fused, NOT_FUSED
-        return fused if self._fused_list == self.rebuilds else NOT_FUSED
+    def _take_fused(self, name: str) -> np.ndarray | None:
+        """One of the latest forces pass's by-products (a field of ``Fused``), once, and only while the
+        list (and so the particles' order) is the one it was taken over; else None."""
+        value = getattr(self._fused, name)
+        self._fused = self._fused._replace(**{name: None})
+        return value if self._fused_list == self.rebuilds else None
 
     def density_rate(self, state: State) -> np.ndarray:
         """d rho/dt of the continuity equation at the state as it is (the integrators call it with the
         updated velocity); may sort the state first, like ``acceleration``. With density diffusion the
         energy budget is given its power sum_i m_i (p_i / rho_i^2) D_i."""
         offsets, neighbours = self._neighbours(state)
-        gradient = self._take_fused().gradient
+        gradient = self._take_fused("gradient")
         drho, D = self._density_rate(state, offsets, neighbours, state.rho, state.m / state.rho,
                                      gravity_ramp(state.t, self.ramp) * self.g, gradient)
         if D is not None:
@@ -321,13 +322,16 @@ class FastEngine:
 
     # -- steps 4-5 ------------------------------------------------------------------------------
     def step(self, state: State, dt: float) -> None:
-        """Steps 4-5 with the scene's integrator, then the scene's particle shifting (not the lecture's)."""
+        """Steps 4-5 with the scene's integrator, then the scene's particle shifting (not the lecture's),
+        from the sums of the step's last force evaluation (at x^(n+1) with leapfrog, x^n with the Euler
+        schemes; docs/physics.md, particle shifting)."""
         self.integrator(state, dt, self.acceleration, self.density_rate if self.flags.continuity else None,
                         self.lower, self.box, self.book)
         if self.flags.shifting:
-            sums = self._take_fused().shift_sums  # leapfrog's a^(n+1) took them here (shift_fused)
-            if sums is None:
-                sums = self._sums(state, *self._neighbours(state))
+            sums = self._take_fused("shift_sums")
+            if sums is None:  # each integrator evaluates the forces over the list it ends the step on
+                raise RuntimeError(f"fast engine: the integrator {self.scene.time.integrator!r} left no forces "
+                                   "pass over the step's list for the particle shift")
             dr = self._shift(state, dt, sums)
             if self.flags.gravity:  # the shift's work: the potential energy it moves, -sum_i m_i dr_i . g
                 self.book.shifted(-fluid_work(state.m, state.is_wall, dr, self.g))

@@ -43,8 +43,7 @@ class Flags(NamedTuple):
     diffusion: int     # density diffusion model code (0: none)
     damping: bool      # the damped start's velocity damping
     correction: bool   # kernel gradient correction of the pressure term
-    shifting: bool     # particle shifting after each step
-    shift_fused: bool  # the shift's sums taken by the forces pass (leapfrog: a^(n+1) is at x^(n+1), where the shift is taken)
+    shifting: bool     # particle shifting after each step; its sums are taken by the step's last forces pass
     walls: bool        # wall particles under a pressure: the forces pass gives their share (energy budget)
     gradient_fused: bool  # Antuono's density gradient taken by the forces pass (the Euler schemes take the density
                           # rate at the forces' positions and densities)
@@ -83,7 +82,6 @@ def flags_for(scene: Scene) -> Flags:
                  damping=effects.velocity_damping is not None,
                  correction=effects.kernel_correction is not None and pressure is not None,
                  shifting=effects.particle_shifting is not None,
-                 shift_fused=effects.particle_shifting is not None and scene.time.integrator == "leapfrog",
                  walls=scene.walls is not None and pressure is not None,
                  # the integrators whose density rate is at the forces' positions (fast/integrate.py); any
                  # other keeps the gradient's own pass

@@ -80,8 +80,8 @@ def leapfrog(state: State, dt: float, acceleration: Acceleration, density_rate: 
              book: WorkBook) -> None:
     """Kick-drift-kick with one evaluation per step (a^(n+1) kept for the next step); with continuity
     density the drift in two halves, rho advanced between them (rate at x^(n+1/2), v^(n+1/2)). The
-    evaluation of a^(n+1) is the step's last and at its end positions: the engine's particle shift
-    takes its sums from it (Flags.shift_fused)."""
+    evaluation of a^(n+1) is the step's last, at its end positions: the engine's particle shift takes
+    its sums from it (with the Euler schemes from a(x^n))."""
     if state.a is None:
         state.a = acceleration(state)
     _kick(state, 0.5 * dt, book)

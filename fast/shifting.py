@@ -1,10 +1,10 @@
 """Particle shifting for the fast engine (Sun et al. 2017, delta+-SPH; reference/shifting.py has the
 formula and docs/physics.md, remedies, the why). The shift of a step is built from two sums per
-particle, the weighted concentration gradient and the kernel completeness, taken over the neighbour
-list at the step's end positions: by their own pass (``compile_shift_sums``), or, when the forces
-pass runs at those positions anyway (leapfrog's a^(n+1)), by the forces pass itself through
-``shift_pair`` (``Flags.shift_fused``; docs/architecture.md, the fast engine). ``displacement`` turns
-the sums into dr. Compiled only for scenes with [effects.particle_shifting]."""
+particle, the weighted concentration gradient and the kernel completeness, taken at the positions of
+the step's last force evaluation (x^(n+1) for leapfrog's a^(n+1), x^n for the Euler schemes) by the
+forces pass itself through ``shift_pair``; ``compile_shift_sums`` takes them on their own, for the
+shift of a given state (``FastEngine.shift``: the engines' cross-check). ``displacement`` turns the
+sums into dr. Compiled only for scenes with [effects.particle_shifting]."""
 
 from __future__ import annotations
 

@@ -132,6 +132,7 @@ class ReferenceEngine:
         self.ramp = scene.effects.gravity_ramp  # the gravity ramp's duration T, or None
         self.continuity = disc.density == "continuity"
         self.last_rho: np.ndarray | None = None  # density of the latest acceleration, in state order
+        self.last_pairs: Pairs | None = None  # the pairs of the latest acceleration (the particle shift's)
         self.book = WorkBook(scene_work_terms(scene.effects, scene.walls is not None))  # the energy budget (sph/core/budget.py)
 
     def check_size(self, n: int) -> None:
@@ -257,6 +258,7 @@ class ReferenceEngine:
         """Steps 1-3 for the integrator; the energy budget is given each term's share."""
         ev, pairs, fields = self._evaluate(state)
         self.last_rho = ev.rho  # for the run driver's watchdog
+        self.last_pairs = pairs  # for the step's particle shift
         fluid = state.fluid
         shares = self.nonconservative(ev.terms, state.t)
         if "walls" in self.book.terms:
@@ -289,14 +291,22 @@ class ReferenceEngine:
             self.book.density_rate(float(np.sum((state.m * p / state.rho**2 * diffusion)[state.fluid])))
         return self.pair_density_rate(pairs, state, state.rho, diffusion)
 
-    def shift(self, state: State, dt: float) -> np.ndarray:
-        """The displacement dr_i the scene's particle shifting gives each particle after a step of dt at
-        this state (reference/shifting.py); zeros without shifting."""
+    def shift(self, state: State, dt: float, pairs: Pairs | None = None) -> np.ndarray:
+        """The displacement dr_i the scene's particle shifting gives each particle after a step of dt that
+        ends at this state (reference/shifting.py), its sums over ``pairs`` (default: the state's own);
+        zeros without shifting."""
         shifting = self.scene.effects.particle_shifting
         if shifting is None:
             return np.zeros_like(state.x)
-        return shift_sun2017(self.find_pairs(state), state.m / self.scene.fluid.rho0, state.is_wall,
-                             shifting.coefficient, state.max_fluid_speed, dt, self.scene.discretisation.dx)
+        return shift_sun2017(self.find_pairs(state) if pairs is None else pairs, state.m / self.scene.fluid.rho0,
+                             state.is_wall, shifting.coefficient, state.max_fluid_speed, dt,
+                             self.scene.discretisation.dx)
+
+    def step_shift(self, state: State, dt: float) -> np.ndarray:
+        """The shift after a step of dt just integrated: its sums over the pairs of the step's last force
+        evaluation, at x^(n+1) for leapfrog (its a^(n+1)) and at x^n for the Euler schemes (as the fast
+        engine takes them in its forces pass; docs/physics.md, particle shifting)."""
+        return self.shift(state, dt, self.last_pairs)
 
     def checkpoint_data(self) -> dict[str, np.ndarray]:
         """Nothing beyond the State: every step starts from scratch."""
@@ -320,7 +330,7 @@ class ReferenceEngine:
         self.integrator(state, dt, self.acceleration, self.density_rate if self.continuity else None, self.wrap,
                         self.book)
         if self.scene.effects.particle_shifting is not None:
-            dr = self.shift(state, dt)
+            dr = self.step_shift(state, dt)
             self.book.shifted(-fluid_dot(state.m, state.fluid, dr, np.broadcast_to(self.g, dr.shape)))
             state.x += dr
             self.wrap(state.x)

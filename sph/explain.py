@@ -362,7 +362,7 @@ def _traced_step(engine: ReferenceEngine, state: State, dt: float, pid: int):
                          "(trace(equation, values, unit) after each)")
     if engine.scene.effects.particle_shifting is None:
         return update, last["m"], last["m/s"], None, last["m"]
-    shift = engine.shift(traced, dt)[k]
+    shift = engine.step_shift(traced, dt)[k]
     return update, last["m"], last["m/s"], shift, engine.wrap((last["m"] + shift)[None, :])[0]
 
 

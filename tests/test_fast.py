@@ -159,17 +159,45 @@ def test_the_shift_agrees_on_disordered_particles(config):
 
 @pytest.mark.parametrize("config", [c for c in CONFIGS if c.get("shifting")], ids=["3d_periodic", "1d_walls"])
 def test_the_forces_pass_takes_the_same_shift_sums_as_their_own_pass(config):
-    """With leapfrog the shift's sums come from the forces pass of a^(n+1) (Flags.shift_fused); they
-    are the sums the shift's own pass takes at the same positions, to round-off."""
+    """The shift's sums come from the forces pass (at the step's last force evaluation); they are the
+    sums the shift's own pass takes at the same positions, to round-off."""
     scene = sph.parse_scene(_table(**config))
     engine = make_engine("fast", scene)
-    assert engine.flags.shift_fused
     state = _random_state(scene, 0.3, 0.2, 0.5, seed=11)
     engine.acceleration(state)  # sorts the state into cell order, takes the sums
     fused = engine._fused.shift_sums
     alone = engine._sums(state, *engine._neighbours(state))
     assert np.any(fused[:, :scene.dim] != 0.0) and np.all(fused[~state.is_wall, 3] > 0.0)
     np.testing.assert_allclose(fused, alone, rtol=1e-12, atol=1e-12 * np.abs(alone).max())
+
+
+@pytest.mark.parametrize("integrator", ["symplectic_euler", "explicit_euler", "leapfrog"])
+def test_a_step_shifts_by_the_sums_of_its_last_force_evaluation(integrator):
+    """A step's shift is taken at the positions of its last force evaluation: x^n for the Euler schemes,
+    x^(n+1) for leapfrog's a^(n+1) (the reference engine, against its shift of given pairs); the fast
+    engine's step lands the particles at the same places."""
+    config = next(c for c in CONFIGS if c.get("shifting") and not c["periodic"])
+    table = _table(**config)
+    table["time"]["integrator"] = integrator
+    scene = sph.parse_scene(table)
+    start = _random_state(scene, 0.3, 0.2, 0.5, seed=17)
+    dt = 0.5 * scene.discretisation.h / scene.c0
+    ref = make_engine("reference", scene)
+    start.a = ref.acceleration(start)  # leapfrog's a^n, from the step before
+    unshifted, stepped = start.copy(), start.copy()
+    ref.integrator(unshifted, dt, ref.acceleration, ref.density_rate if ref.continuity else None, ref.wrap, ref.book)
+    ref.step(stepped, dt)
+    dr = stepped.x - unshifted.x
+    at = unshifted if integrator == "leapfrog" else start
+    expected = ref.shift(unshifted, dt, ref.find_pairs(at))
+    assert np.abs(dr).max() > 1e-4 * scene.discretisation.dx  # the shift moved the particles
+    np.testing.assert_allclose(dr, expected, rtol=1e-12, atol=1e-15)
+    if integrator != "leapfrog":  # not the shift of the end positions: that differs by far more than round-off
+        assert np.abs(ref.shift(unshifted, dt) - expected).max() > 1e-6 * np.abs(expected).max()
+    fast, moved = make_engine("fast", scene), start.copy()
+    fast.step(moved, dt)
+    np.testing.assert_allclose(moved.x[np.argsort(moved.id)], stepped.x[np.argsort(stepped.id)], rtol=1e-12,
+                               atol=1e-12 * scene.discretisation.dx)
 
 
 ANTUONO_EULER = [dict(dim=2, kernel="wendland_c2", formulation="monaghan", periodic=False, viscosity="artificial",
