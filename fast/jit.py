@@ -11,6 +11,9 @@ N = 2 336: 4.2 against 1.9 ms. The serial build also compiles in about 0.4 of th
 (the dam break's first step with an empty cache: 9.3 against 24 s), which a small scene's first run
 and the test suite feel most.
 
+Both builds release the GIL (``nogil``): the run driver writes its outputs on a thread of its own
+while the steps run (sph/driver/output.py: Writer).
+
 Both builds give the same particle-by-particle arithmetic; only a reduction over particles (the
 energy budget's sums) may differ in its last bits, and a run of N particles always takes the same
 build, so a resumed run stays bit-identical.
@@ -58,8 +61,9 @@ class Loop:
     ``PARALLEL_FROM`` rows."""
 
     def __init__(self, func: FunctionType, fastmath: Any = False):
-        self.parallel = numba.njit(cache=True, parallel=True, fastmath=fastmath)(_renamed(func, f"parallel_{SOURCE}"))
-        self.serial = numba.njit(cache=True, fastmath=fastmath)(_renamed(func, f"serial_{SOURCE}"))
+        self.parallel = numba.njit(cache=True, parallel=True, nogil=True, fastmath=fastmath)(
+            _renamed(func, f"parallel_{SOURCE}"))
+        self.serial = numba.njit(cache=True, nogil=True, fastmath=fastmath)(_renamed(func, f"serial_{SOURCE}"))
         update_wrapper(self, func)
 
     def __call__(self, *args):

@@ -179,8 +179,12 @@ def test_no_room_on_the_disk_is_refused_before_the_run(tmp_path: Path, monkeypat
     assert not out.exists()
 
 
-def test_a_full_disk_during_the_run_stops_it_with_the_checkpoint_intact(tmp_path: Path, monkeypatch) -> None:
-    s = scene(**{"output.checkpoint_every": 20})
+@pytest.mark.parametrize("every, stopped", [(20, ""), (40, r" \(the run stopped at step 80\)")])
+def test_a_full_disk_during_the_run_stops_it_with_the_checkpoint_intact(tmp_path: Path, monkeypatch, every: int,
+                                                                        stopped: str) -> None:
+    # outputs are written beside the steps: a failed one is found by the next checkpoint (step 60) or the
+    # next output (step 80), and the message names the step of the output that failed
+    s = scene(**{"output.checkpoint_every": every})
     original = sph.driver.run.write_npz
 
     def write_npz(path, **arrays):
@@ -189,7 +193,7 @@ def test_a_full_disk_during_the_run_stops_it_with_the_checkpoint_intact(tmp_path
         original(path, **arrays)
 
     monkeypatch.setattr(sph.driver.run, "write_npz", write_npz)
-    with pytest.raises(OSError, match=r"failed at step 60 .*last checkpoint \(step 40\) is intact"):
+    with pytest.raises(OSError, match=rf"failed at step 60{stopped} .*last checkpoint \(step 40\) is intact"):
         simulate(s, engine="fast", out=tmp_path / "b")
     monkeypatch.undo()
     folder = next((tmp_path / "b").iterdir())
@@ -463,3 +467,25 @@ def test_the_watchdogs_one_pass_finds_what_numpy_finds(seed: int, poison: str, d
     a_max = math.sqrt(np.max(squares(state.a)[f]))
     assert math.isnan(ext.a_max) if poison == "a" else ext.a_max == a_max
     assert math.isnan(ext.rho_max) if poison == "rho" else ext.rho_max == np.max(rho[f])
+
+
+def test_the_writer_writes_in_order_and_hands_its_error_to_the_run() -> None:
+    # one job at a time, in the order submitted; a job's error is raised once, by the next submit or
+    # wait, with the step of the output that failed; the writer goes on after it
+    writer = sph.driver.output.Writer()
+    done = []
+    for k in range(5):
+        writer.submit(lambda k=k: done.append(k), step=10 * k)
+    writer.wait()
+    assert done == list(range(5)) and writer.failed_at is None
+
+    def full() -> None:
+        raise OSError(errno.ENOSPC, "No space left on device")
+    writer.submit(full, step=70)
+    with pytest.raises(OSError, match="No space left"):
+        writer.submit(lambda: done.append("after"), step=80)
+    assert writer.failed_at == 70 and done[-1] == 4
+    writer.wait()  # raised once only
+    writer.submit(lambda: done.append("later"), step=90)
+    writer.wait()
+    assert done[-1] == "later"

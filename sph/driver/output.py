@@ -15,9 +15,10 @@ import re
 import shutil
 import subprocess
 import tempfile
+import threading
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Iterator
+from typing import Callable, Iterator
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
@@ -176,3 +177,41 @@ def pvd_text(entries: list[tuple[float, str]]) -> str:
 def write_pvd(path: str | Path, entries: list[tuple[float, str]]) -> None:
     """A .pvd collection, rewritten whole and renamed into place: it always lists files that exist."""
     write_text(path, pvd_text(entries))
+
+
+class Writer:
+    """A run's output files written on a thread of their own while the run steps on: the durable write
+    (the fsync alone about 1 ms an output) overlaps the next steps, whose compiled loops release the
+    GIL. One job at a time, in order: ``submit`` first waits for the job before it, so at most one
+    output's arrays are held. A job's error (a full disk) is raised by the next ``submit`` or ``wait``,
+    in the run's thread, as if the write had been made there; the driver waits before a checkpoint and
+    before the report, so a checkpoint never names an output that is not on the disk."""
+
+    def __init__(self) -> None:
+        self._thread: threading.Thread | None = None
+        self._error: BaseException | None = None
+        self._step = 0
+        self.failed_at: int | None = None  # the step of the output whose writing failed
+
+    def submit(self, job: Callable[[], None], step: int) -> None:
+        """Write ``job`` (the output of ``step``) once the job before it is written."""
+        self.wait()
+        self._step = step
+        self._thread = threading.Thread(target=self._run, args=(job,), name="sph-writer")
+        self._thread.start()
+
+    def _run(self, job: Callable[[], None]) -> None:
+        try:
+            job()
+        except BaseException as e:  # handed to the run's thread by wait()
+            self._error = e
+
+    def wait(self) -> None:
+        """Block until the pending job is written; raise its error, if it had one."""
+        if self._thread is not None:
+            self._thread.join()
+            self._thread = None
+        if self._error is not None:
+            error, self._error = self._error, None
+            self.failed_at = self._step
+            raise error

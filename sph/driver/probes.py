@@ -119,10 +119,15 @@ class Probes:
         except (KeyError, TypeError, ValueError):
             raise ValueError("the checkpoint's probe series are missing or do not match the scene's probes") from None
 
-    def write(self, folder: Path) -> list[Path]:
-        """probes/NAME.csv for every probe, each rewritten whole (atomically) from the samples so far."""
+    def copy_samples(self) -> list[list[list[float]]]:
+        """The series as they are now (a sample, once taken, is not changed: its rows are shared)."""
+        return [list(series) for series in self.samples]
+
+    def write(self, folder: Path, samples: list[list[list[float]]] | None = None) -> list[Path]:
+        """probes/NAME.csv for every probe, each rewritten whole (atomically) from ``samples`` (default:
+        the samples so far)."""
         out, dim = [], self.scene.dim
-        for probe, series in zip(self.points, self.samples):
+        for probe, series in zip(self.points, self.samples if samples is None else samples):
             moved = "" if probe.point == probe.asked else f" (asked {list(probe.asked)}: on a wall face, moved h into the fluid)"
             lines = [f"# probe {probe.name} of scene {self.scene.scene.name}",
                      f"# point {list(probe.point)} m{moved}",

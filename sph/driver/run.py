@@ -15,7 +15,7 @@ import time
 from contextlib import contextmanager
 from dataclasses import replace
 from pathlib import Path
-from typing import Iterator
+from typing import Callable, Iterator
 
 import numpy as np
 from tqdm import tqdm
@@ -28,7 +28,7 @@ from sph.core.timestep import check_fixed_dt, stable_dt
 from sph.driver.checkpoint import CHECKPOINT, load_checkpoint, save_checkpoint, start_run, write_scene
 from sph.driver.diagnostics import budget_summary, diagnostics, energy_budget, hydrostatic_check
 from sph.driver.engines import make_engine
-from sph.driver.output import check_free_space, new_run_folder, write_npz, write_pvd, write_vti, write_vtu
+from sph.driver.output import Writer, check_free_space, new_run_folder, write_npz, write_pvd, write_vti, write_vtu
 from sph.driver.preflight import grid_count, grid_geometry, preflight
 from sph.driver.probes import Probes
 from sph.driver.report import write_run_report
@@ -212,6 +212,7 @@ class Run:
         self.good: State | None = None        # the state before the current step (the watchdog's)
         self.watchdog = Watchdog(scene)
         self.probes = Probes(scene)           # [[output.probe]]: sample times and series
+        self.writer = Writer()                # the run folder's outputs, written beside the steps
 
     def record(self) -> None:
         """Diagnostics (and a snapshot) at the current state."""
@@ -228,12 +229,19 @@ class Run:
             self.snapshots.append(snap)
         else:  # only the latest (for the report's pictures)
             self.snapshots = [snap]
-        if self.folder is not None:
-            write_snapshot(self.folder, scene, self.eng, state, snap, len(self.records) - 1)
-            write_collections(self.folder, scene.output.formats, [r["t"] for r in self.records])
-            self.probes.write(self.folder)
+        if self.folder is not None:  # what the files hold is taken now; the writing overlaps the next steps
+            folder, formats, times = self.folder, scene.output.formats, [r["t"] for r in self.records]
+            files = snapshot_files(folder, scene, self.eng, state, snap, len(self.records) - 1)
+            samples = self.probes.copy_samples()
+
+            def job() -> None:
+                files()
+                write_collections(folder, formats, times)
+                self.probes.write(folder, samples)
+            self.writer.submit(job, state.step)
 
     def checkpoint(self) -> None:
+        self.writer.wait()  # every output the checkpoint's records name is on the disk first
         driver = {"engine": self.engine, "next_output": self.next_output, "dt_first": self.dt_first,
                   "wall_time": self.wall_before + time.perf_counter() - self.start, "records": self.records,
                   "engine_time": self.engine_time, "first_steps": self.first_before + self.first_step}
@@ -277,6 +285,7 @@ class Run:
                     self.checkpoint()
             if self.folder is not None and k:
                 self.checkpoint()  # the end state too, so that --resume --t-end can extend the run
+            self.writer.wait()
         except OSError as e:
             raise OSError(e.errno, self.write_failure(e)) from e
         except KeyboardInterrupt:  # a second Ctrl-C: stop at once, mid-step, without writing
@@ -348,10 +357,14 @@ class Run:
                 f"`sph run --resume {self.folder}`")
 
     def write_failure(self, error: OSError) -> str:
-        return (f"writing the run folder failed at step {self.state.step} ({error.strerror or error}); "
+        failed = self.writer.failed_at  # an output is written beside the steps after it
+        where = (f"at step {failed} (the run stopped at step {self.state.step})"
+                 if failed is not None and failed != self.state.step else f"at step {self.state.step}")
+        return (f"writing the run folder failed {where} ({error.strerror or error}); "
                 f"the run stopped; {self.last_checkpoint()} (after freeing space or fixing the folder)")
 
     def finish(self, status: str) -> RunResult:
+        self.writer.wait()
         state = self.state
         wall = self.wall_before + time.perf_counter() - self.start
         result = RunResult(scene=self.scene, engine=self.engine, snapshots=self.snapshots, records=self.records,
@@ -420,18 +433,25 @@ def settled_average(records: list[dict], t_end: float) -> dict[str, float]:
 SERIES = {"vtu": ("{:05d}.vtu", "particles.pvd"), "vti": ("grid_{:05d}.vti", "grid.pvd")}
 
 
-def write_snapshot(folder: Path, scene: Scene, eng, state: State, snap: Snapshot, index: int) -> None:
-    """snapshots/NNNNN.npz always; .vtu particles and the step-6 .vti grid where the scene asks."""
+def snapshot_files(folder: Path, scene: Scene, eng, state: State, snap: Snapshot, index: int) -> Callable[[], None]:
+    """The writing of output ``index``: snapshots/NNNNN.npz always; .vtu particles and the step-6 .vti
+    grid where the scene asks. The grid is interpolated now (the state moves on); the returned
+    function writes the files from the snapshot's own arrays."""
     formats = scene.output.formats
-    write_npz(folder / "snapshots" / f"{index:05d}.npz", **snap.arrays())
-    if "vtu" in formats:
-        write_vtu(folder / "snapshots" / SERIES["vtu"][0].format(index), snap.x,
-                  {"velocity": snap.v, "density": snap.rho, "pressure": snap.p, "id": snap.id.astype(float),
-                   "is_wall": snap.is_wall.astype(float)})
+    grid = None
     if "vti" in formats:
         points, lower, spacing, shape = grid_points(scene)
-        fields = eng.interpolate(state, points, scene.output.grid.shepard)
-        write_vti(folder / "snapshots" / SERIES["vti"][0].format(index), lower, spacing, shape, fields)
+        grid = lower, spacing, shape, eng.interpolate(state, points, scene.output.grid.shepard)
+
+    def write() -> None:
+        write_npz(folder / "snapshots" / f"{index:05d}.npz", **snap.arrays())
+        if "vtu" in formats:
+            write_vtu(folder / "snapshots" / SERIES["vtu"][0].format(index), snap.x,
+                      {"velocity": snap.v, "density": snap.rho, "pressure": snap.p, "id": snap.id.astype(float),
+                       "is_wall": snap.is_wall.astype(float)})
+        if grid is not None:
+            write_vti(folder / "snapshots" / SERIES["vti"][0].format(index), *grid)
+    return write
 
 
 def write_collections(folder: Path, formats: tuple[str, ...], times: list[float]) -> None:
