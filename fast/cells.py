@@ -72,7 +72,7 @@ def cell_of(x, lower, edge, count, out):
         out[i] = cell_index(x, i, lower, edge, count, dim)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def counting_sort(cells, n_cells):
     """Stable counting sort: ``order`` lists particles by cell; cell c holds order[start[c]:start[c+1]]."""
     start = np.zeros(n_cells + 1, dtype=np.int64)

@@ -132,7 +132,7 @@ class ReferenceEngine:
         self.ramp = scene.effects.gravity_ramp  # the gravity ramp's duration T, or None
         self.continuity = disc.density == "continuity"
         self.last_rho: np.ndarray | None = None  # density of the latest acceleration, in state order
-        self.last_pairs: Pairs | None = None  # the pairs of the latest acceleration (the particle shift's)
+        self.last_pairs: Pairs | None = None  # with shifting: the latest acceleration's pairs, until the step's shift
         self.book = WorkBook(scene_work_terms(scene.effects, scene.walls is not None))  # the energy budget (sph/core/budget.py)
 
     def check_size(self, n: int) -> None:
@@ -147,10 +147,13 @@ class ReferenceEngine:
             f"processed in 256 MiB chunks)")
 
     def memory_bytes(self, n: int) -> int:
-        """The state, every pair's i, j, x_ij, r, W, grad W and a term's temporaries, the search chunks."""
+        """The state, every pair's i, j, x_ij, r, W, grad W and a term's temporaries, the search chunks;
+        with particle shifting a second pair set (the acceleration's, kept for the step's shift while
+        the continuity density finds its own)."""
         d = self.scene.dim
         pairs = n * ball_count(d, self.kernel.support, self.scene.discretisation.dx)
-        return int(state_bytes(n, d) + pairs * 8 * (6 + 4 * d) + CHUNK_BYTES)
+        sets = 2 if self.scene.effects.particle_shifting is not None else 1
+        return int(state_bytes(n, d) + sets * pairs * 8 * (6 + 4 * d) + CHUNK_BYTES)
 
     def find_pairs(self, state: State) -> Pairs:
         """Lecture step 1, the neighbours: every pair closer than the kernel's support (minimum image)."""
@@ -258,7 +261,8 @@ class ReferenceEngine:
         """Steps 1-3 for the integrator; the energy budget is given each term's share."""
         ev, pairs, fields = self._evaluate(state)
         self.last_rho = ev.rho  # for the run driver's watchdog
-        self.last_pairs = pairs  # for the step's particle shift
+        if self.scene.effects.particle_shifting is not None:  # for the step's shift (memory: one pair set more)
+            self.last_pairs = pairs
         fluid = state.fluid
         shares = self.nonconservative(ev.terms, state.t)
         if "walls" in self.book.terms:
@@ -306,7 +310,8 @@ class ReferenceEngine:
         """The shift after a step of dt just integrated: its sums over the pairs of the step's last force
         evaluation, at x^(n+1) for leapfrog (its a^(n+1)) and at x^n for the Euler schemes (as the fast
         engine takes them in its forces pass; docs/physics.md, particle shifting)."""
-        return self.shift(state, dt, self.last_pairs)
+        pairs, self.last_pairs = self.last_pairs, None
+        return self.shift(state, dt, pairs)
 
     def checkpoint_data(self) -> dict[str, np.ndarray]:
         """Nothing beyond the State: every step starts from scratch."""

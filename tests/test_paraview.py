@@ -10,7 +10,6 @@ with xml.etree and every dataset it names is opened with VTK's generic XML reade
 from __future__ import annotations
 
 import os
-import threading
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -198,10 +197,10 @@ def collections(folder: Path) -> dict[str, str]:
 
 def test_a_crashed_run_keeps_a_valid_collection_and_its_resume_equals_an_unbroken_run(unbroken, tmp_path,
                                                                                      monkeypatch) -> None:
-    """Crash at step 44: the last checkpoint is step 30, output 4 (step 40) was taken after it, and its
-    writing (beside the steps) may or may not have ended. The collections on disk list the outputs up to
-    the checkpoint's at least, exactly files that exist; the resumed run writes output 4 again and its
-    collections equal the unbroken run's character for character (no duplicate entries)."""
+    """Crash at step 44: the last checkpoint is step 30, output 4 (step 40) was written after it (its
+    writing, beside the steps, ends before the run gives way to the error). The collections on disk
+    list exactly the files that exist; the resumed run writes output 4 again and its collections
+    equal the unbroken run's character for character (no duplicate entries)."""
     straight = unbroken
     assert straight.steps == 50 and len(straight.records) == 6
     crash_after(monkeypatch, 44)
@@ -212,11 +211,8 @@ def test_a_crashed_run_keeps_a_valid_collection_and_its_resume_equals_an_unbroke
     assert load_checkpoint(folder).state.step == 30
     for name in ("particles.pvd", "grid.pvd"):
         entries = read_pvd(folder / "snapshots" / name)
-        assert len(entries) in (4, 5) and entries == read_pvd(straight.folder / "snapshots" / name)[:len(entries)]
+        assert entries == read_pvd(straight.folder / "snapshots" / name)[:5]
         assert all((folder / "snapshots" / file).is_file() for _, file in entries)
-    for thread in threading.enumerate():  # the crashed run's writer ends before the folder is resumed
-        if thread.name == "sph-writer":
-            thread.join()
     resumed = sph.driver.run.resume(folder)
     assert resumed.status == "complete" and resumed.steps == 50
     assert collections(folder) == collections(straight.folder)

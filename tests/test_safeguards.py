@@ -15,6 +15,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -377,7 +378,24 @@ def test_the_default_output_interval_is_fixed_in_the_scene_as_used(tmp_path: Pat
     assert len(t) == 41 and np.allclose(np.diff(t), 0.005, atol=1.1e-3)  # outputs on the first step past each
 
 
-def test_a_second_ctrl_c_before_any_checkpoint_leaves_no_folder(tmp_path: Path, monkeypatch) -> None:
+def slow_writes(monkeypatch, seconds: float) -> None:
+    """Every snapshot's write takes ``seconds`` longer (a slow disk): the run steps on meanwhile."""
+    original = sph.driver.run.write_npz
+
+    def write_npz(path, **arrays):
+        time.sleep(seconds)
+        original(path, **arrays)
+
+    monkeypatch.setattr(sph.driver.run, "write_npz", write_npz)
+
+
+def writers_alive() -> list[threading.Thread]:
+    return [t for t in threading.enumerate() if t.name == "sph-writer" and t.is_alive()]
+
+
+@pytest.mark.parametrize("slow", [0.0, 0.5])
+def test_a_second_ctrl_c_before_any_checkpoint_leaves_no_folder(tmp_path: Path, monkeypatch, slow: float) -> None:
+    # also while the first output is still being written: the write ends before the folder goes
     original = sph.driver.run.Run.take_step
 
     def take_step(self, dt, t_end):
@@ -386,8 +404,10 @@ def test_a_second_ctrl_c_before_any_checkpoint_leaves_no_folder(tmp_path: Path, 
         original(self, dt, t_end)
 
     monkeypatch.setattr(sph.driver.run.Run, "take_step", take_step)
+    slow_writes(monkeypatch, slow)
     with pytest.raises(RunInterrupted, match="no checkpoint had been written yet, so the run folder .* was removed"):
         simulate(scene(**{"output.checkpoint_every": 20}), engine="fast", out=tmp_path)
+    assert writers_alive() == []
     assert list(tmp_path.iterdir()) == []
 
 
@@ -489,3 +509,22 @@ def test_the_writer_writes_in_order_and_hands_its_error_to_the_run() -> None:
     writer.submit(lambda: done.append("later"), step=90)
     writer.wait()
     assert done[-1] == "later"
+
+
+def test_no_write_outlives_a_run_stopped_by_another_error(tmp_path: Path, monkeypatch) -> None:
+    # an error that is not the writer's (here a defect raised after step 45) ends the run only once the
+    # pending output (step 40) is on the disk
+    original = sph.driver.run.Run.take_step
+
+    def take_step(self, dt, t_end):
+        original(self, dt, t_end)
+        if self.state.step == 45:
+            raise RuntimeError("a defect")
+
+    monkeypatch.setattr(sph.driver.run.Run, "take_step", take_step)
+    slow_writes(monkeypatch, 0.3)
+    with pytest.raises(RuntimeError, match="a defect"):
+        simulate(scene(), engine="fast", out=tmp_path)
+    assert writers_alive() == []
+    [folder] = list(tmp_path.iterdir())
+    assert sorted(p.name for p in (folder / "snapshots").glob("*.npz")) == [f"0000{k}.npz" for k in range(3)]

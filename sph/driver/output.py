@@ -185,7 +185,8 @@ class Writer:
     GIL. One job at a time, in order: ``submit`` first waits for the job before it, so at most one
     output's arrays are held. A job's error (a full disk) is raised by the next ``submit`` or ``wait``,
     in the run's thread, as if the write had been made there; the driver waits before a checkpoint and
-    before the report, so a checkpoint never names an output that is not on the disk."""
+    before the report, so a checkpoint never names an output that is not on the disk, and on any other
+    way out of the run (``join_quietly``), so that no write outlives it."""
 
     def __init__(self) -> None:
         self._thread: threading.Thread | None = None
@@ -205,6 +206,14 @@ class Writer:
             job()
         except BaseException as e:  # handed to the run's thread by wait()
             self._error = e
+
+    def join_quietly(self) -> None:
+        """Block until the pending job is written, dropping its error: for a run that stops on another
+        error (or a second Ctrl-C), which is the one to report; no write outlives the run."""
+        try:
+            self.wait()
+        except BaseException:
+            pass
 
     def wait(self) -> None:
         """Block until the pending job is written; raise its error, if it had one."""

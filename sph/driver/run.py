@@ -287,10 +287,14 @@ class Run:
                 self.checkpoint()  # the end state too, so that --resume --t-end can extend the run
             self.writer.wait()
         except OSError as e:
+            self.writer.join_quietly()
             raise OSError(e.errno, self.write_failure(e)) from e
         except KeyboardInterrupt:  # a second Ctrl-C: stop at once, mid-step, without writing
             raise RunInterrupted(f"{scene.scene.name}: stopped at once by a second Ctrl-C in step "
                                  f"{state.step + 1}; {self.discard_if_empty()}") from None
+        except BaseException:  # a divergence, an interruption, a defect: the pending output first
+            self.writer.join_quietly()
+            raise
         finally:
             bar.close()
         return self.finish("complete")
@@ -331,7 +335,10 @@ class Run:
                 self.finish("diverged")
                 message += f". Last good state (step {good.step}) and report: {self.folder}"
             except OSError as e:  # the diagnosis matters more than the files
-                message += f". Writing the last good state and report failed: {e.strerror or e}"
+                self.writer.join_quietly()
+                failed = self.writer.failed_at
+                what = f"the output of step {failed}" if failed is not None else "the last good state and report"
+                message += f". Writing {what} failed: {e.strerror or e}"
         raise RunDiverged(message, failure=failure, folder=self.folder)
 
     def stopped(self, why: str) -> None:
@@ -344,6 +351,7 @@ class Run:
     def discard_if_empty(self) -> str:
         """Remove a run folder that holds no checkpoint (nothing to resume); say what is left."""
         if self.folder is not None and self.checkpointed is None:
+            self.writer.join_quietly()  # a write still running would make the folder again
             shutil.rmtree(self.folder, ignore_errors=True)
             return f"no checkpoint had been written yet, so the run folder {self.folder} was removed"
         return self.last_checkpoint()
