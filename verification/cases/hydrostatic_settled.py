@@ -34,9 +34,10 @@ WHAT = ("The shipped columns (2-D, 0.5 m x 1 m, and 3-D, 0.4 x 0.4 x 0.8 m) run 
         "fluid particles. Bounds: 0.5 % (2-D) and 1 % (3-D), max|v| / sqrt(gH) below 1e-3, for the remedied "
         "runs; the plain runs' figures stand beside them with their wall times. The default and full profiles "
         "add the 2-D column at H/80 and the observed order between H/40 and H/80. Not met: in 3-D at the shipped dx "
-        "(8 particles across) the first fluid layer beside the side walls, low in the column, keeps a motion that "
-        "grows after the damping ends (max|v|/sqrt(gH) 4e-4 at 1 s, 5.0e-3 at 3 s); without the damped start "
-        "4.4e-3, with delta = 0.2 4.9e-3, at h/dx 1.3 1.5e-2 (a floor-layer mode). The bound stands.")
+        "(8 particles across) a motion grows after the damping ends, beside a vertical edge low in the column "
+        "(max|v|/sqrt(gH) 1.5e-3 at 2 s, 5.0e-3 at 3 s); without the damped start 4.4e-3, with delta = 0.2 4.9e-3, "
+        "at h/dx 1.3 1.5e-2 (a floor-layer mode), with alpha = 0.3 5.9e-4 but the pressure at 1.04 % "
+        "(docs/physics.md has the others tried). The bound stands.")
 
 T_END = 3.0
 # The remedy sets, by name: this case's "remedied" runs and the "remedy" knob of sph converge and
