@@ -512,18 +512,11 @@ def test_the_writer_writes_in_order_and_hands_its_error_to_the_run() -> None:
 
 
 def test_no_write_outlives_a_run_stopped_by_another_error(tmp_path: Path, monkeypatch) -> None:
-    # an error that is not the writer's (here a defect raised after step 45) ends the run only once the
+    # an error that is not the writer's (here an exit raised after step 45) ends the run only once the
     # pending output (step 40) is on the disk
-    original = sph.driver.run.Run.take_step
-
-    def take_step(self, dt, t_end):
-        original(self, dt, t_end)
-        if self.state.step == 45:
-            raise RuntimeError("a defect")
-
-    monkeypatch.setattr(sph.driver.run.Run, "take_step", take_step)
+    interrupt_at(monkeypatch, 45, how="crash")
     slow_writes(monkeypatch, 0.3)
-    with pytest.raises(RuntimeError, match="a defect"):
+    with pytest.raises(SystemExit):
         simulate(scene(), engine="fast", out=tmp_path)
     assert writers_alive() == []
     [folder] = list(tmp_path.iterdir())
