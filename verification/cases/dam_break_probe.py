@@ -16,8 +16,8 @@ alpha = 0.1 and 23.3 % as shipped (alpha 0.05, delta 0.2; with delta 0.1 it was 
 peak, 533 kPa in one 1 ms sample, the sharper for the smaller alpha); at a/dx = 40, 7.3 % plain, 1.8 %
 delta-SPH at alpha = 0.1, 4.5 % at alpha 0.05 with delta 0.1 (20.7 % with particle shifting added)
 and 4.25 % as shipped (peak 44.4 kPa at t = 0.745 s): the 2 % that delta-SPH reaches at alpha = 0.1
-is not reached at alpha 0.05 (Antuono's diffusion there: 4.50 %; Fourtakas's delta 0.2 at alpha 0.07:
-4.01 %).
+is not reached at alpha 0.05 (Antuono's diffusion there: 4.50 %, with delta 0.2 4.76 %; Fourtakas's delta
+0.3: 6.01 %; Fourtakas's delta 0.2 at alpha 0.07: 4.01 %).
 """
 
 from __future__ import annotations
