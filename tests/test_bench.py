@@ -4,6 +4,7 @@ asserted: the figures are printed, these machines are too noisy to test them).""
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 
@@ -99,3 +100,17 @@ def test_bad_options_are_refused_in_one_line_before_any_run(tmp_path, case):
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and all(f in lines[0] for f in fragments), done.stderr
     assert not any(tmp_path.glob("*bench*"))
+
+
+def test_the_remedies_are_priced_in_one_process_against_the_same_plain_step():
+    # every remedy and the plain step, in alternating batches: each with its step, its overhead and
+    # the passes it adds (no timing asserted: only that the figures are there and mean what they say)
+    out = B.remedies_worker(2, 1500, 2, rounds=2)
+    assert set(out["variants"]) == {B.PLAIN, *B.REMEDIES}
+    for name, row in out["variants"].items():
+        assert row["step_s"] > 0.0 and math.isfinite(row["overhead"]) and row["overhead"] > -1.0
+        assert row["breakdown_s"]["forces"] > 0.0 and B.OTHER in row["breakdown_s"]
+    assert out["variants"][B.PLAIN]["overhead"] == 0.0
+    assert "correction" in out["variants"]["kernel_correction"]["breakdown_s"]
+    assert "continuity" in out["variants"]["continuity+antuono"]["breakdown_s"]
+    assert "density" not in out["variants"]["continuity"]["breakdown_s"]  # the continuity density replaces it

@@ -10,7 +10,9 @@ step + rebuild / interval. The reference engine is timed in-process at N <= 8 00
 
 Where the time goes: each warm step is also timed pass by pass (``PassClock``: the engine's
 compiled passes and its list build, wrapped), the rest being the integrator's loops, the energy
-budget's sums and the Python between them. ``--repeat K`` runs every size K times (fresh processes);
+budget's sums and the Python between them. The remedies are priced in one process, the plain step
+and every remedy in alternating batches (``remedies_worker``), so that a machine whose speed drifts
+between processes prices them all at the same speed. ``--repeat K`` runs every size K times (fresh processes);
 the half-range of the K medians is the figure's noise, and ``--against FILE`` says which figures
 moved by more than the noise of both runs (verification/bench_baseline.json is the committed one,
 rewritten by ``--update-baseline``).
@@ -38,7 +40,7 @@ from sph.driver.engines import make_engine
 from sph.driver.environment import environment
 from sph.driver.output import atomic_path, check_out, new_run_folder, write_json, write_text
 from sph.driver.plotting import pyplot
-from sph.driver.preflight import preflight
+from sph.driver.preflight import MEMORY_SHARE, available_memory, preflight
 from sph.driver.run import time_step
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -174,13 +176,87 @@ def worker(engine: str, dim: int, n: float, steps: int, variant: str = "default"
     return out
 
 
+PLAIN = "flowing"  # the plain step the remedies are priced against
+ROUNDS = 5         # batches of each variant in one remedies worker
+
+
+def remedies_worker(dim: int, n: float, steps: int, rounds: int = ROUNDS) -> dict:
+    """The plain step and every remedy of REMEDIES in one process, timed in alternating batches: each
+    round runs every variant once more (a step to bring its arrays back into the caches, then ``steps``
+    timed steps), so that a machine that slows down or speeds up between runs (seen here: a factor 1.8
+    within an hour) slows all of them alike. Steps with a list rebuild are left out. Per variant: the
+    median step, the overhead over the plain step (the median over the rounds of the ratio of the two
+    batches' medians) and the seconds per step in each pass (``PassClock``) over the timed steps."""
+    runs = {}
+    for variant in (PLAIN, *REMEDIES):
+        scene = sph.parse_scene(dam_break_table(dim, variant), {"discretisation.dx": repr(dx_for(n, dim))})
+        state = sph.make_state(scene)
+        state.v[state.fluid] = np.random.default_rng(0).normal(scale=1.0, size=state.v[state.fluid].shape)
+        eng = make_engine("fast", scene)
+        dt = time_step(scene, state)
+        for _ in range(2):  # compilation, then a warm step
+            eng.step(state, dt)
+        runs[variant] = {"eng": eng, "state": state, "dt": dt, "clock": PassClock(eng), "times": [], "rounds": [],
+                         "passes": {}}
+    for _ in range(rounds):
+        for r in runs.values():
+            eng, state, dt, clock = r["eng"], r["state"], r["dt"], r["clock"]
+            eng.step(state, dt)
+            batch = []
+            for _ in range(steps):
+                before, rebuilds = dict(clock.seconds), eng.rebuilds
+                start = time.perf_counter()
+                eng.step(state, dt)
+                seconds = time.perf_counter() - start
+                if eng.rebuilds == rebuilds:
+                    batch.append(seconds)
+                    for name, total in clock.seconds.items():
+                        r["passes"][name] = r["passes"].get(name, 0.0) + total - before.get(name, 0.0)
+            r["times"] += batch
+            r["rounds"].append(float(np.median(batch)) if batch else math.nan)
+    plain = np.array(runs[PLAIN]["rounds"])
+    out = {"particles": runs[PLAIN]["state"].n, "threads": numba_threads(), "variants": {}}
+    for variant, r in runs.items():
+        count = len(r["times"])
+        per_step = {name: t / count for name, t in sorted(r["passes"].items(), key=lambda kv: -kv[1])}
+        step = float(np.median(r["times"]))
+        per_step[OTHER] = max(0.0, step - sum(per_step.values()))
+        out["variants"][variant] = {"step_s": step, "breakdown_s": per_step,
+                                    "overhead": float(np.nanmedian(np.array(r["rounds"]) / plain)) - 1.0}
+    return out
+
+
+def numba_threads() -> int:
+    import numba  # heavy: only in a worker
+    return numba.get_num_threads()
+
+
 def run_worker(engine: str, dim: int, n: float, steps: int, env: dict, variant: str = "default") -> dict:
+    """``worker`` (or, with the variant "remedies", ``remedies_worker``) in a fresh process."""
     cmd = [sys.executable, "-m", "sph.verification.bench", "--worker", engine, str(dim), repr(n), str(steps),
            variant]
     done = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, check=False)
     if done.returncode != 0:
         raise RuntimeError(f"bench worker failed ({' '.join(cmd)}):\n{done.stderr[-2000:]}")
     return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def measure_remedies(dim: int, n: float, steps: int, env: dict, repeat: int = 1) -> dict:
+    """``remedies_worker`` ``repeat`` times in fresh processes: per variant the median of the runs' step
+    and overhead, and the noise of each (half the range of the runs over their median; for the
+    overhead, in points of the plain step)."""
+    runs = [run_worker("fast", dim, n, steps, env, "remedies") for _ in range(repeat)]
+    out = {"particles": runs[0]["particles"], "threads": runs[0]["threads"], "variants": {}}
+    for variant in runs[0]["variants"]:
+        rows = [r["variants"][variant] for r in runs]
+        steps_s = np.array([row["step_s"] for row in rows])
+        overheads = np.array([row["overhead"] for row in rows])
+        middle = sorted(rows, key=lambda row: row["step_s"])[len(rows) // 2]
+        out["variants"][variant] = {"step_s": float(np.median(steps_s)), "overhead": float(np.median(overheads)),
+                                    "noise": float((steps_s.max() - steps_s.min()) / (2 * np.median(steps_s))),
+                                    "overhead_noise": float((overheads.max() - overheads.min()) / 2),
+                                    "breakdown_s": middle["breakdown_s"]}
+    return out
 
 
 def measure(engine: str, dim: int, n: float, steps: int, env: dict, variant: str = "default", repeat: int = 1,
@@ -359,6 +435,13 @@ def bench(dim: int = 2, sizes: tuple[float, ...] | None = None, threads: int | N
             preflight(scene, make_engine("fast", scene), way_out="choose smaller --sizes", steps=False)
         except SceneError as e:
             raise SceneError("--sizes", f"N = {n:g}: {e}") from None
+    n_effects = min(sizes, key=lambda n: abs(math.log(n / 1e5)))
+    variants = [sph.parse_scene(dam_break_table(dim, v), {"discretisation.dx": repr(dx_for(n_effects, dim))})
+                for v in (PLAIN, *REMEDIES)]
+    need = sum(preflight(v, make_engine("fast", v), steps=False).memory for v in variants)
+    if need > MEMORY_SHARE * available_memory():  # the remedies worker holds them all at once
+        raise SceneError("--sizes", f"N = {n_effects:g}: the plain step and the {len(REMEDIES)} remedies, timed in "
+                         f"one process, need about {need / 2**30:.1f} GiB; choose a smaller size")
     env = dict(os.environ)
     if threads:
         env["NUMBA_NUM_THREADS"] = str(threads)
@@ -366,32 +449,30 @@ def bench(dim: int = 2, sizes: tuple[float, ...] | None = None, threads: int | N
     interval = rebuild_interval(dim)
     results["rebuild_interval_steps"] = interval
     log(f"neighbour-list rebuild every {interval:.1f} steps (mean over a full dam break)")
-    n_effects = min(sizes, key=lambda n: abs(math.log(n / 1e5)))
     if not remedies_only:
         scaling(results, dim, sizes, steps, env, repeat, interval, n_effects, reference, log)
-    flowing = measure("fast", dim, n_effects, 2 * steps, env, "flowing", repeat=repeat)
-    results["remedies"] = {"particles": flowing["particles"], "requested": n_effects, "variants": {},
+    remedies = measure_remedies(dim, n_effects, steps, env, repeat=repeat)
+    flowing = remedies["variants"].pop(PLAIN)
+    results["remedies"] = {"particles": remedies["particles"], "requested": n_effects, "variants": {},
                            "plain": {k: flowing[k] for k in ("step_s", "noise", "breakdown_s")}}
-    log(f"remedies at N = {flowing['particles']:,} (steps without rebuilds; the plain method {1e3 * flowing['step_s']:.2f} ms, "
-        f"noise {100 * flowing['noise']:.1f} %):")
-    for name in REMEDIES:
-        r = measure("fast", dim, n_effects, 2 * steps, env, name, repeat=repeat)
+    log(f"remedies at N = {remedies['particles']:,} (one process, {ROUNDS} alternating batches of {steps} steps "
+        f"without rebuilds; the plain method {1e3 * flowing['step_s']:.2f} ms, noise {100 * flowing['noise']:.1f} %):")
+    for name, r in remedies["variants"].items():
         extra = {k: t - flowing["breakdown_s"].get(k, 0.0) for k, t in r["breakdown_s"].items()}
         where = ", ".join(f"{k} {1e3 * t:+.2f}" for k, t in sorted(extra.items(), key=lambda kv: -abs(kv[1]))[:3])
-        results["remedies"]["variants"][name] = {"step_s": r["step_s"], "overhead": r["step_s"] / flowing["step_s"] - 1,
-                                                 "noise": r["noise"], "breakdown_s": r["breakdown_s"]}
-        log(f"  {name:22} {1e3 * r['step_s']:.2f} ms per step: {100 * (r['step_s'] / flowing['step_s'] - 1):+.0f} % "
-            f"(ms: {where})")
+        results["remedies"]["variants"][name] = r
+        log(f"  {name:22} {1e3 * r['step_s']:.2f} ms per step: {100 * r['overhead']:+.0f} % "
+            f"+- {100 * r['overhead_noise']:.0f} (ms: {where})")
     results["figures"] = figures(results)
     if baseline is not None:
-        results["slower"] = compare(results["figures"], baseline, log, threads=flowing["threads"])
+        results["slower"] = compare(results["figures"], baseline, log, threads=remedies["threads"])
         if repeat == 1:
             log("note: with --repeat 1 this run's noise is not measured (0); only the baseline's counts")
         log(f"{len(results['slower'])} figure(s) slower than the baseline by more than their noise"
             + (": " + "; ".join(results["slower"]) if results["slower"] else ""))
     if update_baseline:
         record = {"recorded": time.strftime("%Y-%m-%d"),
-                  "machine": dict(environment(), numba_threads=flowing["threads"]),  # the workers' count
+                  "machine": dict(environment(), numba_threads=remedies["threads"]),  # the workers' count
                   "options": {"dim": dim, "sizes": list(sizes), "threads": threads, "steps": steps, "repeat": repeat,
                               "remedies_only": remedies_only},
                   "figures": results["figures"]}
@@ -468,4 +549,7 @@ def write_report(results: dict, out: str | Path) -> Path:
 if __name__ == "__main__":
     if sys.argv[1:2] == ["--worker"]:
         engine, dim, n, steps = sys.argv[2], int(sys.argv[3]), float(sys.argv[4]), int(sys.argv[5])
-        print(json.dumps(worker(engine, dim, n, steps, sys.argv[6])))
+        if sys.argv[6] == "remedies":
+            print(json.dumps(remedies_worker(dim, n, steps)))
+        else:
+            print(json.dumps(worker(engine, dim, n, steps, sys.argv[6])))
