@@ -531,11 +531,12 @@ def write_report(results: dict, out: str | Path) -> Path:
             lines.append(f"| {ref['particles']:,} | {ref['ns_per_particle_step']:.0f} | "
                          f"{fast['ns_per_particle_step']:.0f} | {results['speedup'][ref['particles']]:.0f} x |")
     rem = results["remedies"]
-    lines += [f"\nRemedies at N = {rem['particles']:,} (steps without rebuilds, against the plain step of "
-              f"{1e3 * rem['plain']['step_s']:.2f} ms):\n", "| remedy | ms per step | over the plain step | noise |",
-              "|---|---|---|---|"]
-    lines += [f"| {name} | {1e3 * r['step_s']:.2f} | {100 * r['overhead']:+.0f} % | {100 * r['noise']:.1f} % |"
-              for name, r in rem["variants"].items()]
+    lines += [f"\nRemedies at N = {rem['particles']:,} (one process, the plain step and every remedy in {ROUNDS} "
+              f"alternating batches of steps without rebuilds; against the plain step of "
+              f"{1e3 * rem['plain']['step_s']:.2f} ms):\n",
+              "| remedy | ms per step | over the plain step | its noise (points) | step noise |", "|---|---|---|---|---|"]
+    lines += [f"| {name} | {1e3 * r['step_s']:.2f} | {100 * r['overhead']:+.0f} % | {100 * r['overhead_noise']:.0f} | "
+              f"{100 * r['noise']:.1f} % |" for name, r in rem["variants"].items()]
     if results["fast"]:
         lines += ["\n![scaling](figures/scaling.png)\n"]
     if "slower" in results:
