@@ -12,6 +12,7 @@ from typing import NamedTuple
 
 from sph.core import registry
 from sph.core.scene import Scene
+from sph.fast.integrate import RATE_AT_FORCES
 from sph.fast.kernels import CODES, shape
 
 # fastmath in the density and force loops: fused multiply-add, reciprocals, and the promise of
@@ -83,10 +84,10 @@ def flags_for(scene: Scene) -> Flags:
                  correction=effects.kernel_correction is not None and pressure is not None,
                  shifting=effects.particle_shifting is not None,
                  walls=scene.walls is not None and pressure is not None,
-                 # the integrators whose density rate is at the forces' positions (fast/integrate.py); any
-                 # other keeps the gradient's own pass
+                 # the integrators whose density rate is at the forces' positions; any other keeps the
+                 # gradient's own pass
                  gradient_fused=bool(diffusion and diffusion.model == "antuono")
-                 and scene.time.integrator in ("symplectic_euler", "explicit_euler"))
+                 and scene.time.integrator in RATE_AT_FORCES)
 
 
 def params_for(scene: Scene) -> Params:

@@ -106,3 +106,8 @@ def explicit_euler(state: State, dt: float, acceleration: Acceleration, density_
 
 # One function per registered integrator, under its registered name (a missing one fails at import).
 INTEGRATORS: dict[str, Callable[..., None]] = {name: globals()[name] for name in registry.INTEGRATORS}
+# The schemes that take the density rate where their one force evaluation was (same positions and
+# densities, before any drift): there the forces pass can take Antuono's gradients for it
+# (fast/flags.py: gradient_fused). Leapfrog takes its rate at the half step.
+RATE_AT_FORCES = frozenset({"symplectic_euler", "explicit_euler"})
+assert RATE_AT_FORCES <= set(INTEGRATORS)

@@ -1,8 +1,8 @@
 """The fast engine's passes for one set of flags, composed once per ``Flags`` value: density
 (lecture step 1), EOS (step 2), Adami walls, per-particle volumes, the continuity equation (with
 continuity density), the kernel correction matrices and Antuono's density gradients (unless the
-forces pass takes them), forces (step 3), the particle shift's sums after a step (unless the forces
-pass takes them) and the step-6 interpolation, as gather loops
+forces pass takes them), forces (step 3), the particle shift's sums of a given state (a step's come
+from its forces pass) and the step-6 interpolation, as gather loops
 parallel over particles (no atomics).
 
 Every flag is a closure constant of the loops, so Numba/LLVM remove the branches of effects the

@@ -438,7 +438,11 @@ def bench(dim: int = 2, sizes: tuple[float, ...] | None = None, threads: int | N
     n_effects = min(sizes, key=lambda n: abs(math.log(n / 1e5)))
     variants = [sph.parse_scene(dam_break_table(dim, v), {"discretisation.dx": repr(dx_for(n_effects, dim))})
                 for v in (PLAIN, *REMEDIES)]
-    need = sum(preflight(v, make_engine("fast", v), steps=False).memory for v in variants)
+    try:
+        need = sum(preflight(v, make_engine("fast", v), way_out="choose smaller --sizes", steps=False).memory
+                   for v in variants)
+    except SceneError as e:
+        raise SceneError("--sizes", f"N = {n_effects:g}: {e}") from None
     if need > MEMORY_SHARE * available_memory():  # the remedies worker holds them all at once
         raise SceneError("--sizes", f"N = {n_effects:g}: the plain step and the {len(REMEDIES)} remedies, timed in "
                          f"one process, need about {need / 2**30:.1f} GiB; choose a smaller size")
