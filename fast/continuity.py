@@ -50,13 +50,16 @@ def compile_continuity(flags: Flags) -> Callable:
     KERNEL, DIM = flags.kernel, flags.dim
     PX, PY, PZ = flags.periodic
     DIFFUSION, ADAMI = flags.diffusion, flags.adami
+    GIVEN = flags.diffusion_at_forces and DIFFUSION != ANTUONO  # D_i taken by the forces pass
 
     @loop(fastmath=FASTMATH)
     def continuity(x, v, m, rho, V, is_wall, offsets, neighbours, box, g, params, G, drho, D):
         """d rho_i/dt = sum_j m_j v_ij . gradW_ij + delta h c0 sum_{j fluid} psi_ij . gradW_ij V_j for
         every particle (walls at rest; the diffusion between fluid particles only); 0 for Adami
-        walls, whose density the wall model sets. With diffusion ``D`` gets its term D_i alone;
-        Antuono's reads the renormalised density gradients ``G`` (density_gradient)."""
+        walls, whose density the wall model sets. With diffusion ``D`` gets its term D_i alone, or
+        holds it where the forces pass took it at these positions and densities (GIVEN: the Euler
+        schemes, Molteni's and Fourtakas's terms, which do not depend on the velocities); Antuono's
+        reads the renormalised density gradients ``G`` (density_gradient, or the forces pass)."""
         h, norm, support2 = params.h, params.norm, params.support2
         grad_norm = norm / (h * h)  # W'/r = C_d / h^(d+2) * (w'/q)
         scale = params.delta * h * params.c0
@@ -64,7 +67,7 @@ def compile_continuity(flags: Flags) -> Callable:
         for i in prange(len(m)):
             if ADAMI and is_wall[i]:
                 drho[i] = 0.0
-                if DIFFUSION != 0:
+                if DIFFUSION != 0 and not GIVEN:
                     D[i] = 0.0
                 continue
             rate = 0.0
@@ -79,7 +82,7 @@ def compile_continuity(flags: Flags) -> Callable:
                 v_j = components(v, j, DIM)
                 v_dot_x = (v_i[0] - v_j[0]) * d0 + (v_i[1] - v_j[1]) * d1 + (v_i[2] - v_j[2]) * d2
                 rate += continuity_rate(m[j], v_dot_x, dW_r)
-                if DIFFUSION != 0 and not is_wall[i] and not is_wall[j]:
+                if DIFFUSION != 0 and not GIVEN and not is_wall[i] and not is_wall[j]:
                     if DIFFUSION == MOLTENI:
                         diffusion += diffusion_molteni(rho[i], rho[j], V[j], dW_r)
                     elif DIFFUSION == FOURTAKAS:
@@ -88,7 +91,9 @@ def compile_continuity(flags: Flags) -> Callable:
                     elif DIFFUSION == ANTUONO:  # . x_ji = -(. x_ij)
                         linear = -0.5 * ((G[i, 0] + G[j, 0]) * d0 + (G[i, 1] + G[j, 1]) * d1 + (G[i, 2] + G[j, 2]) * d2)
                         diffusion += diffusion_antuono(rho[i], rho[j], V[j], dW_r, linear)
-            if DIFFUSION != 0:
+            if GIVEN:
+                drho[i] = rate + D[i]
+            elif DIFFUSION != 0:
                 D[i] = scale * diffusion
                 drho[i] = rate + D[i]
             else:

@@ -1,7 +1,7 @@
-"""Kernel gradient correction for the fast engine (Bonet & Lok 1999): per particle the matrix
-L_i = M_i^(-1), M_i = sum_j V_j (x_j - x_i) (x) gradW_ij, that the force loop applies to gradW_ij in
-the pressure term (docs/physics.md, remedies), and Antuono's renormalised density gradient built on
-it. Compiled only for scenes that name [effects.kernel_correction] or Antuono's diffusion."""
+"""Kernel gradient correction for the fast engine (Bonet & Lok 1999): the matrix L_i = M_i^(-1),
+M_i = sum_j V_j (x_j - x_i) (x) gradW_ij, that the force loop builds and applies to gradW_ij in the
+pressure term (docs/physics.md, remedies; fast/forces.py), and Antuono's renormalised density
+gradient built on it, in the forces pass or in a pass of its own."""
 
 from __future__ import annotations
 
@@ -72,19 +72,18 @@ def apply(L, g):
             L[6] * g[0] + L[7] * g[1] + L[8] * g[2])
 
 
-def compile_correction(flags: Flags, gradient: bool = False) -> Callable:
-    """The correction pass for one set of flags; with ``gradient`` Antuono's variant, over the fluid
-    neighbours only, which also gives the renormalised density gradient G_i = L_i sum_j (rho_j - rho_i)
-    gradW_ij V_j (Antuono et al. 2010, eq. 8; reference/density.py: renormalised_gradient): L_i is
-    constant over i's neighbours, so the sum is taken in the same loop as M_i and L_i applied after."""
+def compile_density_gradient(flags: Flags) -> Callable:
+    """Antuono's renormalised density gradient G_i = L_i sum_j (rho_j - rho_i) gradW_ij V_j over the
+    fluid neighbours, L_i = M_i^(-1) over the same neighbours (Antuono et al. 2010, eq. 8;
+    reference/density.py: renormalised_gradient), as its own pass: for the integrators whose density
+    rate is not at the forces' positions (leapfrog; the Euler schemes take G in the forces pass). L_i
+    is constant over i's neighbours, so the sum is taken in the same loop as M_i and L_i applied after."""
     KERNEL, DIM = flags.kernel, flags.dim
     PX, PY, PZ = flags.periodic
-    GRADIENT = gradient
 
     @loop(fastmath=FASTMATH)
-    def correction(x, V, rho, is_wall, offsets, neighbours, box, params, L, G):
-        """L_i for every particle (9 entries, row-major; the identity for walls and nearly empty
-        kernels) and, with GRADIENT, G_i (0 for walls). M_i is symmetric: six sums, in registers."""
+    def density_gradient(x, V, rho, is_wall, offsets, neighbours, box, params, G):
+        """G_i for every fluid particle, 0 for walls. M_i is symmetric: six sums, in registers."""
         h, norm, support2 = params.h, params.norm, params.support2
         grad_norm = norm / (h * h)
         for i in prange(len(V)):
@@ -93,21 +92,14 @@ def compile_correction(flags: Flags, gradient: bool = False) -> Callable:
             if not is_wall[i]:
                 for t in range(offsets[i], offsets[i + 1]):
                     j = neighbours[t]
-                    if GRADIENT and is_wall[j]:
+                    if is_wall[j]:
                         continue
                     d0, d1, d2, r2 = separation(x, i, j, box, DIM, PX, PY, PZ)
                     if r2 >= support2:
                         continue
                     dW_r = V[j] * shape(math.sqrt(r2) / h, KERNEL, DIM)[1] * grad_norm  # V_j W'/r
                     M = moments_pair(M, dW_r, d0, d1, d2)
-                    if GRADIENT:
-                        g = gradient_pair(g, (rho[j] - rho[i]) * dW_r, d0, d1, d2)
-                L_i = inverse(M[0], M[1], M[2], M[3], M[4], M[5], DIM)
-            else:
-                L_i = identity(DIM)
-            for k in range(9):
-                L[i, k] = L_i[k]
-            if GRADIENT:
-                G[i, 0], G[i, 1], G[i, 2] = apply(L_i, g)
+                    g = gradient_pair(g, (rho[j] - rho[i]) * dW_r, d0, d1, d2)
+            G[i, 0], G[i, 1], G[i, 2] = apply(inverse(M[0], M[1], M[2], M[3], M[4], M[5], DIM), g)
 
-    return correction
+    return density_gradient

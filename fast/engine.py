@@ -55,12 +55,14 @@ def _permute(array: np.ndarray, order: np.ndarray) -> np.ndarray:
 
 class Fused(NamedTuple):
     """What the forces pass also took at its positions, for the step to reuse (None where not taken):
-    the particle shift's sums (always, with shifting) and Antuono's density gradients (the Euler schemes)."""
+    the particle shift's sums (always, with shifting) and, for the Euler schemes, Antuono's density
+    gradients or Molteni's or Fourtakas's diffusion term D (Flags.diffusion_at_forces)."""
     shift_sums: np.ndarray | None
     gradient: np.ndarray | None
+    diffusion: np.ndarray | None
 
 
-NOT_FUSED = Fused(None, None)
+NOT_FUSED = Fused(None, None, None)
 
 
 class FastEngine:
@@ -83,7 +85,6 @@ class FastEngine:
         self.box = _pad3(np.where(scene.periodic, self.upper - self.lower, 0.0))
         self.integrator = INTEGRATORS[scene.time.integrator]
         self.skin = SKIN * self.support
-        self._no_correction = np.zeros((1, 9))  # the forces' L argument without kernel correction
         self._none = np.zeros((1, 3))  # an output array a scene without the effect never writes
         self._fused = NOT_FUSED  # what the latest acceleration's forces pass also took (used once)
         self._fused_list = -1    # the neighbour list (its rebuild count) those were taken over
@@ -160,7 +161,7 @@ class FastEngine:
     def _rates(self, state: State, offsets, neighbours, with_rate: bool = False):
         """rho, p, a, (with_rate and continuity density) d rho/dt, the shares of a that the energy budget
         books (the viscosity's, the walls', by name) and what the forces pass also took (``Fused``: the
-        particle shift's sums, Antuono's gradients), of the (cell-sorted) state over the neighbour list."""
+        particle shift's sums, the density diffusion's part), of the (cell-sorted) state over the neighbour list."""
         passes, params, flags = self.passes, self.params, self.flags
         n, dim = state.x.shape
         g = gravity_ramp(state.t, self.ramp) * self.g
@@ -181,38 +182,44 @@ class FastEngine:
         a = np.empty((n, dim))
         a_visc = np.empty((n, dim)) if flags.viscosity else self._none
         a_wall = np.empty((n, dim)) if flags.walls else self._none
-        L = self._no_correction
-        if flags.correction:
-            L = np.empty((n, 9))
-            passes.correction(state.x, V, rho, state.is_wall, offsets, neighbours, self.box, params, L, self._none)
         if flags.damping:
             params = params._replace(zeta=velocity_damping_rate(state.t, self.damping.rate, self.damping.duration))
         shift_sums = np.empty((n, SUMS)) if flags.shifting else self._none
-        gradient = np.empty((n, 3)) if flags.gradient_fused else None
+        at_forces = flags.diffusion_at_forces
+        gradient = np.empty((n, 3)) if at_forces and flags.diffusion == ANTUONO else None
+        diffusion = np.empty(n) if at_forces and flags.diffusion != ANTUONO else None
         passes.forces(state.x, v, state.m, rho, p, V, p_over_rho2, state.is_wall, offsets, neighbours,
-                      self.box, g, params, L, a, a_visc, a_wall, shift_sums,
-                      gradient if gradient is not None else self._none)
-        drho = (self._density_rate(state, offsets, neighbours, rho, V, g, gradient)[0]
+                      self.box, g, params, a, a_visc, a_wall, shift_sums,
+                      gradient if gradient is not None else self._none,
+                      diffusion if diffusion is not None else self._none[0])
+        fused = Fused(shift_sums if flags.shifting else None, gradient, diffusion)
+        drho = (self._density_rate(state, offsets, neighbours, rho, V, g, fused)[0]
                 if with_rate and flags.continuity else None)
         shares = {}  # the energy budget's: the viscosity's and the walls' shares of a
         if flags.viscosity:
             shares["viscosity"] = a_visc
         if flags.walls:
             shares["walls"] = a_wall
-        return rho, p, a, drho, shares, Fused(shift_sums if flags.shifting else None, gradient)
+        return rho, p, a, drho, shares, fused
 
     def _density_rate(self, state: State, offsets, neighbours, rho, V, g,
-                      G: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:
-        """d rho/dt and, with density diffusion, its diffusion term D alone; Antuono's gradients ``G``
-        where the forces pass took them at these positions (gradient_fused), else by their own pass."""
+                      fused: Fused = NOT_FUSED) -> tuple[np.ndarray, np.ndarray | None]:
+        """d rho/dt and, with density diffusion, its diffusion term D alone. What the forces pass took
+        at these positions and densities (``fused``: Antuono's gradients, or D itself) is used; else the
+        continuity pass takes D, and Antuono's gradients come from their own pass."""
+        flags = self.flags
+        if flags.diffusion_at_forces and fused.gradient is None and fused.diffusion is None:
+            raise RuntimeError("fast engine: the density rate needs the density diffusion's part that the forces "
+                               "pass at these positions takes, and none was taken over this list")
         drho = np.empty(state.n)
-        D = np.empty(state.n) if self.flags.diffusion else self._none[0]
-        if self.flags.diffusion != ANTUONO:
-            G = self._none
-        elif G is None:  # the renormalised density gradients, over fluid neighbours
-            L, G = np.empty((state.n, 9)), np.empty((state.n, 3))
-            self.passes.density_gradient(state.x, V, rho, state.is_wall, offsets, neighbours, self.box, self.params,
-                                         L, G)
+        D = fused.diffusion if flags.diffusion_at_forces and flags.diffusion != ANTUONO else (
+            np.empty(state.n) if flags.diffusion else self._none[0])
+        G = self._none
+        if flags.diffusion == ANTUONO:  # the renormalised gradients over the fluid neighbours
+            G = fused.gradient if flags.diffusion_at_forces else np.empty((state.n, 3))
+            if not flags.diffusion_at_forces:
+                self.passes.density_gradient(state.x, V, rho, state.is_wall, offsets, neighbours, self.box,
+                                             self.params, G)
         self.passes.continuity(state.x, state.v, state.m, rho, V, state.is_wall, offsets, neighbours, self.box,
                                g, self.params, G, drho, D)
         return drho, (D if self.flags.diffusion else None)
@@ -221,7 +228,7 @@ class FastEngine:
         """Steps 1-3; may sort the state into cell order first (the caller re-reads its arrays). The
         energy budget is given the shares of the viscosity and of the damped start. With shifting the
         shift's sums at these positions are kept for ``step`` (the step's last evaluation gives them),
-        with gradient_fused Antuono's gradients for the ``density_rate`` that follows at these positions."""
+        with diffusion_at_forces the diffusion's part for the ``density_rate`` that follows at these positions."""
         rho, _, a, _, shares, self._fused = self._rates(state, *self._neighbours(state))
         self._fused_list = self.rebuilds
         self.last_rho = rho  # for the run driver's watchdog
@@ -256,9 +263,9 @@ class FastEngine:
         updated velocity); may sort the state first, like ``acceleration``. With density diffusion the
         energy budget is given its power sum_i m_i (p_i / rho_i^2) D_i."""
         offsets, neighbours = self._neighbours(state)
-        gradient = self._take_fused("gradient")
+        fused = NOT_FUSED._replace(gradient=self._take_fused("gradient"), diffusion=self._take_fused("diffusion"))
         drho, D = self._density_rate(state, offsets, neighbours, state.rho, state.m / state.rho,
-                                     gravity_ramp(state.t, self.ramp) * self.g, gradient)
+                                     gravity_ramp(state.t, self.ramp) * self.g, fused)
         if D is not None:
             p = np.zeros(state.n)
             self.passes.pressure(state.rho, self.params, p)

@@ -46,8 +46,9 @@ class Flags(NamedTuple):
     correction: bool   # kernel gradient correction of the pressure term
     shifting: bool     # particle shifting after each step; its sums are taken by the step's last forces pass
     walls: bool        # wall particles under a pressure: the forces pass gives their share (energy budget)
-    gradient_fused: bool  # Antuono's density gradient taken by the forces pass (the Euler schemes take the density
-                          # rate at the forces' positions and densities)
+    diffusion_at_forces: bool  # the density diffusion's velocity-free part taken by the forces pass (Antuono's
+                               # gradients, Molteni's or Fourtakas's whole term): the Euler schemes take the density
+                               # rate at the forces' positions and densities
 
 
 class Params(NamedTuple):
@@ -85,9 +86,8 @@ def flags_for(scene: Scene) -> Flags:
                  shifting=effects.particle_shifting is not None,
                  walls=scene.walls is not None and pressure is not None,
                  # the integrators whose density rate is at the forces' positions; any other keeps the
-                 # gradient's own pass
-                 gradient_fused=bool(diffusion and diffusion.model == "antuono")
-                 and scene.time.integrator in RATE_AT_FORCES)
+                 # diffusion in the continuity pass (and Antuono's gradients in their own)
+                 diffusion_at_forces=diffusion is not None and scene.time.integrator in RATE_AT_FORCES)
 
 
 def params_for(scene: Scene) -> Params:

@@ -18,8 +18,9 @@ from typing import Callable
 import numba
 from numba import prange
 
+from sph.fast.continuity import diffusion_fourtakas, diffusion_molteni
 from sph.fast.correction import apply, gradient_pair, inverse, moments_pair
-from sph.fast.flags import ARTIFICIAL, FASTMATH, LAPLACIAN, MORRIS, Flags
+from sph.fast.flags import ANTUONO, ARTIFICIAL, FASTMATH, FOURTAKAS, LAPLACIAN, MOLTENI, MORRIS, Flags
 from sph.fast.geometry import components, separation
 from sph.fast.jit import loop
 from sph.fast.kernels import shape
@@ -117,25 +118,34 @@ def compile_forces(flags: Flags) -> Callable:
     PX, PY, PZ = flags.periodic
     LECTURE, PRESSURE, GRAVITY, VISCOSITY = flags.lecture, flags.pressure, flags.gravity, flags.viscosity
     DAMPING, CORRECTION, WALLS, SHIFT = flags.damping, flags.correction, flags.walls, flags.shifting
-    GRADIENT = flags.gradient_fused
+    DIFFUSION, AT_FORCES = flags.diffusion, flags.diffusion_at_forces
+    GRADIENT = AT_FORCES and DIFFUSION == ANTUONO  # Antuono's gradients; Molteni's, Fourtakas's whole term:
+    TERM = AT_FORCES and (DIFFUSION == MOLTENI or DIFFUSION == FOURTAKAS)  # neither depends on the velocities
 
     @loop(fastmath=FASTMATH)
-    def forces(x, v, m, rho, p, V, p_over_rho2, is_wall, offsets, neighbours, box, g, params, L, a, a_visc, a_wall,
-               shift_sums, G):
+    def forces(x, v, m, rho, p, V, p_over_rho2, is_wall, offsets, neighbours, box, g, params, a, a_visc, a_wall,
+               shift_sums, G, D):
         """a_i = gravity + pressure term + viscosity term for every fluid particle i, 0 for walls
-        (``v`` holds the velocities the wall model gives the wall particles; ``L`` the kernel
-        correction matrices, used with CORRECTION only: the pressure term along L_i x_ij); with a
+        (``v`` holds the velocities the wall model gives the wall particles); with CORRECTION the
+        pressure term along L_i gradW_ij, L_i = M_i^(-1) taken here (below); with a
         viscosity, ``a_visc`` gets its share of a_i, and with wall particles ``a_wall`` the walls' own share
         of the pressure term (the energy budget's, sph/core/budget.py); with SHIFT, ``shift_sums`` the particle
         shift's sums at these positions (fast/shifting.py), which saves the shift its own pass; with
         GRADIENT, ``G`` Antuono's renormalised density gradient over the fluid neighbours
-        (fast/correction.py), which saves the density rate at these positions its own pass."""
+        (fast/correction.py), and with TERM, ``D`` Molteni's or Fourtakas's diffusion term D_i
+        (fast/continuity.py), which save the density rate at these positions a pass or its diffusion.
+
+        The kernel correction's L_i is i's own, the same for all its neighbours, so
+        sum_j c_ij L_i x_ij = L_i sum_j c_ij x_ij: the loop sums c_ij x_ij and M_i = sum_j V_j x_ji (x)
+        gradW_ij together and applies L_i after them, which saves the correction its own pass."""
         h, norm, support2 = params.h, params.norm, params.support2
         mu, alpha, c0 = params.mu, params.alpha, params.c0
         grad_norm = norm / (h * h)  # W'/r = C_d / h^(d+2) * (w'/q)
         eta2 = 0.01 * h * h
         inv_rho0 = 1.0 / params.rho0
         w_self = shape(0.0, KERNEL, DIM)[0] * norm
+        scale = params.delta * h * c0  # the diffusion's delta h c0
+        rho0, k, inv_gamma = params.rho0, params.k, 1.0 / params.gamma
         for i in prange(len(m)):
             a0 = 0.0
             a1 = 0.0
@@ -150,12 +160,19 @@ def compile_forces(flags: Flags) -> Callable:
             q1 = 0.0
             q2 = 0.0
             fill = m[i] * inv_rho0 * w_self if SHIFT else 0.0
+            b0 = 0.0  # the pressure term's sum_j c_ij x_ij, before L_i (CORRECTION)
+            b1 = 0.0
+            b2 = 0.0
+            M_c = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # the correction's moments M_i, every neighbour
             M_f = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # Antuono's moments and gradient sum, fluid neighbours
             g_f = (0.0, 0.0, 0.0)
+            diffusion = 0.0  # Molteni's or Fourtakas's sum, fluid neighbours
             if is_wall[i]:
                 if GRADIENT:
                     for comp in range(3):
                         G[i, comp] = 0.0
+                if TERM:
+                    D[i] = 0.0
                 if SHIFT:
                     for comp in range(SUMS):
                         shift_sums[i, comp] = 0.0
@@ -186,10 +203,11 @@ def compile_forces(flags: Flags) -> Callable:
                         c_p = pressure_lecture(p[i], V_i, p[j], V[j], rho_i, dW_r)
                     else:
                         c_p = pressure_monaghan(m[j], p_over_rho2[i], p_over_rho2[j], dW_r)
-                    if CORRECTION:  # gradW_ij -> L_i gradW_ij: a_i += c_p L_i x_ij
-                        a0 += c_p * (L[i, 0] * d0 + L[i, 1] * d1 + L[i, 2] * d2)
-                        a1 += c_p * (L[i, 3] * d0 + L[i, 4] * d1 + L[i, 5] * d2)
-                        a2 += c_p * (L[i, 6] * d0 + L[i, 7] * d1 + L[i, 8] * d2)
+                    if CORRECTION:  # gradW_ij -> L_i gradW_ij: L_i applied to the sum after the loop
+                        b0 += c_p * d0
+                        b1 += c_p * d1
+                        b2 += c_p * d2
+                        M_c = moments_pair(M_c, V[j] * dW_r, d0, d1, d2)
                     else:
                         coef += c_p
                     if WALLS and is_wall[j]:  # the p_j half alone (reference/forces.py: wall_pressure)
@@ -197,14 +215,9 @@ def compile_forces(flags: Flags) -> Callable:
                             c_w = pressure_lecture(0.0, V_i, p[j], V[j], rho_i, dW_r)
                         else:
                             c_w = pressure_monaghan(m[j], 0.0, p_over_rho2[j], dW_r)
-                        if CORRECTION:
-                            w0 += c_w * (L[i, 0] * d0 + L[i, 1] * d1 + L[i, 2] * d2)
-                            w1 += c_w * (L[i, 3] * d0 + L[i, 4] * d1 + L[i, 5] * d2)
-                            w2 += c_w * (L[i, 6] * d0 + L[i, 7] * d1 + L[i, 8] * d2)
-                        else:
-                            w0 += c_w * d0
-                            w1 += c_w * d1
-                            w2 += c_w * d2
+                        w0 += c_w * d0  # with CORRECTION, L_i applied after the loop
+                        w1 += c_w * d1
+                        w2 += c_w * d2
                 if VISCOSITY == LAPLACIAN:
                     lapW = (d2w + (DIM - 1) * dw_q) * grad_norm  # W'' + (d-1) W'/r
                     if LECTURE:
@@ -239,8 +252,24 @@ def compile_forces(flags: Flags) -> Callable:
                     dW_V = V[j] * dW_r
                     M_f = moments_pair(M_f, dW_V, d0, d1, d2)
                     g_f = gradient_pair(g_f, (rho_j - rho_i) * dW_V, d0, d1, d2)
+                if TERM and not is_wall[j]:
+                    if DIFFUSION == MOLTENI:
+                        diffusion += diffusion_molteni(rho_i, rho_j, V[j], dW_r)
+                    else:
+                        g_dot_x = g[0] * d0 + g[1] * d1 + g[2] * d2
+                        diffusion += diffusion_fourtakas(rho_i, rho_j, V[j], dW_r, g_dot_x, rho0, k, inv_gamma)
+            if CORRECTION:
+                L_i = inverse(M_c[0], M_c[1], M_c[2], M_c[3], M_c[4], M_c[5], DIM)
+                c_0, c_1, c_2 = apply(L_i, (b0, b1, b2))
+                a0 += c_0
+                a1 += c_1
+                a2 += c_2
+                if WALLS:
+                    w0, w1, w2 = apply(L_i, (w0, w1, w2))
             if GRADIENT:
                 G[i, 0], G[i, 1], G[i, 2] = apply(inverse(M_f[0], M_f[1], M_f[2], M_f[3], M_f[4], M_f[5], DIM), g_f)
+            if TERM:
+                D[i] = scale * diffusion
             if GRAVITY:
                 g0, g1, g2 = gravity(g)
                 a0 += g0

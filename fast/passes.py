@@ -1,9 +1,9 @@
 """The fast engine's passes for one set of flags, composed once per ``Flags`` value: density
 (lecture step 1), EOS (step 2), Adami walls, per-particle volumes, the continuity equation (with
-continuity density), the kernel correction matrices and Antuono's density gradients (unless the
-forces pass takes them), forces (step 3), the particle shift's sums of a given state (a step's come
-from its forces pass) and the step-6 interpolation, as gather loops
-parallel over particles (no atomics).
+continuity density), Antuono's density gradients (unless the forces pass takes them), forces
+(step 3, with the kernel correction's matrices and, for the Euler schemes, the density diffusion's
+velocity-free part), the particle shift's sums of a given state (a step's come from its forces pass)
+and the step-6 interpolation, as gather loops parallel over particles (no atomics).
 
 Every flag is a closure constant of the loops, so Numba/LLVM remove the branches of effects the
 scene does not name: a scene without viscosity runs a loop with no viscosity code in it. The
@@ -16,7 +16,7 @@ from functools import lru_cache
 from typing import Callable, NamedTuple
 
 from sph.fast.continuity import compile_continuity
-from sph.fast.correction import compile_correction
+from sph.fast.correction import compile_density_gradient
 from sph.fast.density import compile_density
 from sph.fast.eos import compile_pressure
 from sph.fast.flags import Flags
@@ -33,10 +33,9 @@ class Passes(NamedTuple):
     walls: Callable         # Adami: (x, v, rho, p, is_wall, offsets, neighbours, box, g, params, v_eff)
     per_particle: Callable  # (m, rho, p, V, p_over_rho2)
     continuity: Callable    # (x, v, m, rho, V, is_wall, offsets, neighbours, box, g, params, G, drho, D)
-    correction: Callable    # (x, V, rho, is_wall, offsets, neighbours, box, params, L, G): L (rho, G unused)
-    density_gradient: Callable  # Antuono's: the same arguments; L and G over the fluid neighbours
-    forces: Callable        # (x, v, m, rho, p, V, p_over_rho2, is_wall, offsets, neighbours, box, g, params, L, a, a_visc,
-                            #  a_wall, shift_sums, G)
+    density_gradient: Callable  # Antuono's: (x, V, rho, is_wall, offsets, neighbours, box, params, G)
+    forces: Callable        # (x, v, m, rho, p, V, p_over_rho2, is_wall, offsets, neighbours, box, g, params, a, a_visc,
+                            #  a_wall, shift_sums, G, D)
     interpolate: Callable   # (points, x, V, values, cell_lower, edge, count, start, periodic, box, params, out, shepard)
     shift_sums: Callable    # (x, m, is_wall, offsets, neighbours, box, params, sums)
     displacement: Callable  # the shift from its sums: (sums, is_wall, scale, dr)
@@ -47,7 +46,7 @@ def compile_passes(flags: Flags) -> Passes:
     """The specialised loops for one set of flags."""
     return Passes(density=compile_density(flags), pressure=compile_pressure(flags), walls=compile_walls(flags),
                   per_particle=per_particle, continuity=compile_continuity(flags),
-                  correction=compile_correction(flags), density_gradient=compile_correction(flags, gradient=True),
+                  density_gradient=compile_density_gradient(flags),
                   forces=compile_forces(flags),
                   interpolate=compile_interpolate(flags), shift_sums=compile_shift_sums(flags),
                   displacement=displacement)

@@ -24,8 +24,9 @@ def test_the_breakdown_names_every_pass_a_plain_dam_break_step_runs(tmp_path):
 
 
 def test_a_remedy_shows_its_own_pass_in_the_breakdown():
-    parts = B.worker("fast", 2, 1500, 2, "kernel_correction")["breakdown_s"]
-    assert "correction" in parts and parts["correction"] > 0.0
+    parts = B.worker("fast", 2, 1500, 2, "continuity")["breakdown_s"]
+    assert "continuity" in parts and parts["continuity"] > 0.0
+    assert "density" not in parts  # the evolved density replaces the summation
 
 
 def test_the_pass_table_has_a_row_per_pass_and_the_rebuild():
@@ -111,6 +112,6 @@ def test_the_remedies_are_priced_in_one_process_against_the_same_plain_step():
         assert row["step_s"] > 0.0 and math.isfinite(row["overhead"]) and row["overhead"] > -1.0
         assert row["breakdown_s"]["forces"] > 0.0 and B.OTHER in row["breakdown_s"]
     assert out["variants"][B.PLAIN]["overhead"] == 0.0
-    assert "correction" in out["variants"]["kernel_correction"]["breakdown_s"]
+    assert "correction" not in out["variants"]["kernel_correction"]["breakdown_s"]  # in the forces pass
     assert "continuity" in out["variants"]["continuity+antuono"]["breakdown_s"]
     assert "density" not in out["variants"]["continuity"]["breakdown_s"]  # the continuity density replaces it

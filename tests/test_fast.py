@@ -210,27 +210,53 @@ ANTUONO_EULER = [dict(dim=2, kernel="wendland_c2", formulation="monaghan", perio
 @pytest.mark.parametrize("config", ANTUONO_EULER, ids=["2d_adami", "3d_periodic"])
 def test_the_forces_pass_takes_antuonos_gradients_for_the_euler_schemes(config, integrator):
     """With the Euler schemes the density rate is taken at the forces' positions and densities, so
-    Antuono's renormalised gradients come from the forces pass (Flags.gradient_fused): the gradients of
+    Antuono's renormalised gradients come from the forces pass (Flags.diffusion_at_forces): the gradients of
     their own pass to round-off, and the engines still agree over 20 steps (leapfrog keeps the pass)."""
     table = _table(**config)
     table["time"]["integrator"] = integrator
     scene = sph.parse_scene(table)
     engine = make_engine("fast", scene)
-    assert engine.flags.gradient_fused
+    assert engine.flags.diffusion_at_forces
     state = _random_state(scene, 0.3, 0.2, 0.5, seed=13)
     state.rho = state.m / (scene.discretisation.dx ** scene.dim) * (1 + 0.01 * np.sin(7 * state.x[:, -1]))
     engine.acceleration(state)  # sorts the state into cell order, takes the gradients
     fused = engine._fused.gradient
     offsets, neighbours = engine._neighbours(state)
-    L, alone = np.empty((state.n, 9)), np.empty((state.n, 3))
+    alone = np.empty((state.n, 3))
     rates = engine._rates(state, offsets, neighbours)  # the densities and volumes the forces pass saw
     V = state.m / rates[0]
     engine.passes.density_gradient(state.x, V, rates[0], state.is_wall, offsets, neighbours, engine.box,
-                                   engine.params, L, alone)
+                                   engine.params, alone)
     assert np.any(alone[~state.is_wall, :scene.dim] != 0.0)
     np.testing.assert_allclose(fused, alone, rtol=1e-12, atol=1e-12 * np.abs(alone).max())
     leapfrog = {**table, "time": {**table["time"], "integrator": "leapfrog"}}
-    assert not make_engine("fast", sph.parse_scene(leapfrog)).flags.gradient_fused
+    assert not make_engine("fast", sph.parse_scene(leapfrog)).flags.diffusion_at_forces
+    result = crosscheck(scene, _random_state(scene, 0.3, 0.2, 0.5, seed=7), steps=20)
+    assert result.passed, result.as_dict()
+
+
+@pytest.mark.parametrize("model", ["molteni", "fourtakas"])
+@pytest.mark.parametrize("config", ANTUONO_EULER, ids=["2d_adami", "3d_periodic"])
+def test_the_forces_pass_takes_the_diffusion_term_for_the_euler_schemes(config, model):
+    """Molteni's and Fourtakas's diffusion terms do not depend on the velocities, so with the Euler
+    schemes the forces pass takes D_i (Flags.diffusion_at_forces) and the continuity pass only the
+    velocity's rate: d rho/dt equals the one of leapfrog's engine, which takes D in the continuity pass,
+    to round-off, and the engines still agree over 20 steps."""
+    table = _table(**{**config, "diffusion": model, "gravity": True})  # Fourtakas's needs gravity
+    table["time"]["integrator"] = "symplectic_euler"
+    scene = sph.parse_scene(table)
+    engine = make_engine("fast", scene)
+    assert engine.flags.diffusion_at_forces
+    leapfrog = make_engine("fast", sph.parse_scene({**table, "time": {**table["time"], "integrator": "leapfrog"}}))
+    assert not leapfrog.flags.diffusion_at_forces
+    state = _random_state(scene, 0.3, 0.2, 0.5, seed=13)
+    state.rho = state.m / (scene.discretisation.dx ** scene.dim) * (1 + 0.01 * np.sin(7 * state.x[:, -1]))
+    fused, alone = engine.evaluate(state).drho, leapfrog.evaluate(state).drho
+    at_rest = state.copy()
+    at_rest.v[:] = 0.0
+    at_rest = engine.evaluate(at_rest).drho  # D alone
+    assert np.abs(at_rest[~state.is_wall]).max() > 1e-3 * np.abs(alone).max()  # the diffusion is there
+    np.testing.assert_allclose(fused, alone, rtol=1e-12, atol=1e-12 * np.abs(alone).max())
     result = crosscheck(scene, _random_state(scene, 0.3, 0.2, 0.5, seed=7), steps=20)
     assert result.passed, result.as_dict()
 
