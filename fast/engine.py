@@ -18,7 +18,7 @@ from sph.core.budget import WorkBook, scene_work_terms
 from sph.core.protocol import Evaluation
 from sph.core.scene import Scene
 from sph.core.state import State, ball_count, state_bytes
-from sph.fast.budget import fluid_work, power_sums
+from sph.fast.budget import diffusion_power, fluid_work, power_sums
 from sph.fast.cells import cell_of, counting_sort, make_grid
 from sph.fast.flags import ANTUONO, flags_for, params_for
 from sph.fast.forces import gravity_ramp, velocity_damping_rate
@@ -264,12 +264,14 @@ class FastEngine:
         energy budget is given its power sum_i m_i (p_i / rho_i^2) D_i."""
         offsets, neighbours = self._neighbours(state)
         fused = NOT_FUSED._replace(gradient=self._take_fused("gradient"), diffusion=self._take_fused("diffusion"))
-        drho, D = self._density_rate(state, offsets, neighbours, state.rho, state.m / state.rho,
-                                     gravity_ramp(state.t, self.ramp) * self.g, fused)
+        # V_j only where the continuity pass takes a diffusion term itself (Molteni's, Fourtakas's, Antuono's)
+        needs_V = self.flags.diffusion and fused.diffusion is None
+        drho, D = self._density_rate(state, offsets, neighbours, state.rho, state.m / state.rho if needs_V else
+                                     self._none[0], gravity_ramp(state.t, self.ramp) * self.g, fused)
         if D is not None:
-            p = np.zeros(state.n)
+            p = np.empty(state.n)
             self.passes.pressure(state.rho, self.params, p)
-            self.book.density_rate(float(np.sum((state.m * p / state.rho**2 * D)[state.fluid])))
+            self.book.density_rate(diffusion_power(state.m, state.rho, p, D, state.is_wall))
         return drho
 
     def evaluate(self, state: State) -> Evaluation:
