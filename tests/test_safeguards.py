@@ -296,6 +296,33 @@ def test_watchdog_bounds_one_particle_at_a_time() -> None:
 
 
 
+def test_the_watchdog_keeps_the_last_state_that_passed_in_its_own_order() -> None:
+    """Watchdog.good is a copy of the last state that passed (never one that failed), and follows a
+    re-sort: m, is_wall and id are copied again when the state holds new ones, not only x, v, a, rho."""
+    from sph.core.state import make_state
+    from sph.driver.watchdog import Watchdog
+
+    s = scene()
+    state = make_state(s)
+    dog = Watchdog(s)
+    dog.keep(state)
+    state.x[3] += 0.01  # a step: x, v (and a) change in place
+    state.a = np.ones_like(state.x)
+    assert dog.check(state, None) is None
+    good = dog.good
+    assert good is not state and good.step == state.step and np.array_equal(good.x, state.x)
+    assert np.array_equal(good.a, state.a) and good.a is not state.a
+    order = np.random.default_rng(1).permutation(state.n)  # a re-sort replaces every array
+    state.permuted(order)
+    assert dog.check(state, None) is None
+    for name in ("x", "v", "a", "m", "is_wall", "id"):
+        assert np.array_equal(getattr(dog.good, name), getattr(state, name)), name
+    kept = dog.good.x.copy()
+    state.x[5, 0] = np.nan  # fails: the good state stays the one before
+    assert dog.check(state, None) is not None
+    assert np.array_equal(dog.good.x, kept)
+
+
 def test_a_fluid_particle_behind_closed_walls_stops_the_run() -> None:
     """Beyond the outer wall layer of a closed container is a failure (the particle went through the
     walls), named by particle; inside the walls' layers, or anywhere once the tank is open, is not."""

@@ -68,19 +68,6 @@ class State:
         names = self.ARRAYS + tuple(k for k in self.OPTIONAL if getattr(self, k) is not None)
         return {k: getattr(self, k) for k in names}
 
-    def copy_into(self, other: "State | None") -> "State":
-        """A copy of this state, reusing ``other``'s arrays where the shapes allow (no allocation
-        on the hot path: the run driver keeps the last good state every step)."""
-        if other is None or other.x.shape != self.x.shape or any(
-                (getattr(other, k) is None) != (getattr(self, k) is None) for k in self.OPTIONAL):
-            return self.copy()
-        for name in self.ARRAYS + self.OPTIONAL:  # not through arrays(): its dict costs as much as the copies
-            array = getattr(self, name)
-            if array is not None:
-                np.copyto(getattr(other, name), array)
-        other.t, other.step = self.t, self.step
-        return other
-
     def copy(self) -> "State":
         return replace(self, **{k: a.copy() for k, a in self.arrays().items()})
 

@@ -209,7 +209,6 @@ class Run:
         self.first_before = 0.0     # the first steps of the processes before a resume
         self.timed = True           # engine_time covers the whole run (not so for an older checkpoint)
         self.checkpointed: int | None = None  # step of the last checkpoint written
-        self.good: State | None = None        # the state before the current step (the watchdog's)
         self.watchdog = Watchdog(scene)
         self.probes = Probes(scene)           # [[output.probe]]: sample times and series
         self.writer = Writer()                # the run folder's outputs, written beside the steps
@@ -263,6 +262,7 @@ class Run:
                    dynamic_ncols=True, mininterval=0.5,
                    bar_format="{l_bar}{bar}| t={n:.4g}/{total:.4g} s [{elapsed}<{remaining}{postfix}]")
         stop = self.stop
+        self.watchdog.keep(state)  # the last good state before the first step: the start
         try:
             while state.t < t_end - eps:
                 if stop:  # a signal, also one before the first step: checkpoint and stop
@@ -305,7 +305,7 @@ class Run:
         failure = check_time_step(state, dt, self.dt_first)
         good = state
         if failure is None:
-            good = self.good = state.copy_into(self.good)
+            good = self.watchdog.good  # the state before this step (the watchdog kept it at the last check)
             dt = min(dt, t_end - state.t)
             try:
                 start = time.perf_counter()
@@ -315,7 +315,7 @@ class Run:
                 self.first_step = self.first_step or spent
                 failure = self.watchdog.check(state, self.eng.last_rho)
             except RunDiverged as e:  # raised inside the engine (e.g. the cell grid met non-finite x)
-                failure = self.watchdog.check(state, None) or Failure(state.step, state.t, str(e))
+                failure = self.watchdog.check(state, None, keep=False) or Failure(state.step, state.t, str(e))
                 failure.step = good.step + 1  # the engine stopped inside this step
         if failure is not None:
             self.diverged(failure, good, dt)

@@ -137,13 +137,54 @@ def extremes(state: State, rho: np.ndarray | None = None) -> Extremes:
     return Extremes(bool(finite), low[:d], high[:d], v_max, a_max, rho_max)
 
 
+class Kept:
+    """A copy of a state, and the m, is_wall and id arrays whose copies it holds: a step never writes
+    into those (the fast engine's re-sort replaces them), so they are copied again only when the
+    state holds new ones."""
+
+    def __init__(self, state: State):
+        self.state = state.copy()
+        self.sources = (state.m, state.is_wall, state.id)
+
+    @classmethod
+    def of(cls, state: State, kept: "Kept | None") -> "Kept":
+        """``kept`` if its arrays have the state's shapes, else a new copy of the state."""
+        if kept is not None and kept.state.x.shape == state.x.shape and (kept.state.a is None) == (
+                state.a is None) and (kept.state.rho is None) == (state.rho is None):
+            return kept
+        return cls(state)
+
+    def take(self, state: State) -> None:
+        """Make the copy equal to ``state``."""
+        into = self.state
+        np.copyto(into.x, state.x)
+        np.copyto(into.v, state.v)
+        if state.a is not None:
+            np.copyto(into.a, state.a)
+        if state.rho is not None:
+            np.copyto(into.rho, state.rho)
+        sources = (state.m, state.is_wall, state.id)
+        if any(a is not b for a, b in zip(sources, self.sources)):
+            np.copyto(into.m, state.m)
+            np.copyto(into.is_wall, state.is_wall)
+            np.copyto(into.id, state.id)
+            self.sources = sources
+        into.t, into.step = state.t, state.step
+
+
 class Watchdog:
-    """The after-step checks of one scene, with their bounds worked out once (they run every step).
+    """The after-step checks of one scene, with their bounds worked out once (they run every step),
+    and the last good state, the one before the step being taken, for the diagnosis.
 
     ``check(state, rho)`` returns a Failure or None; ``rho`` is the density of the step's last force
     evaluation, in the state's order (or None): for leapfrog that is the new state's, for the Euler
     schemes the step's start (one step behind). Only on failure is the offending particle looked up.
-    ``maxima`` keeps (max |v|, max |a|) of the state last checked, for the next time step."""
+    ``maxima`` keeps (max |v|, max |a|) of the state last checked, for the next time step.
+
+    ``good`` is a copy of the last state that passed (or was given to ``keep``), taken after its
+    check, so a state that fails never overwrites it. m, is_wall and id, which a step never writes
+    into (a re-sort replaces them), are copied only when the state holds new ones: a quarter of the
+    copy's time on a 1 000-particle scene, where the run driver's fixed costs per step count most."""
 
     def __init__(self, scene: Scene):
         self.scene = scene
@@ -156,9 +197,26 @@ class Watchdog:
             self.walls = [(a, lo - thick, hi + thick) for a, (lo, hi, periodic)
                           in enumerate(zip(box.lower, box.upper, scene.periodic)) if not periodic]
         self.maxima: tuple[float, float] | None = None
+        self._good: Kept | None = None
 
-    def check(self, state: State, rho: np.ndarray | None) -> Failure | None:
-        ext = extremes(state, rho)
+    @property
+    def good(self) -> State | None:
+        """The last state that passed the check, or was given to ``keep``."""
+        return self._good.state if self._good is not None else None
+
+    def keep(self, state: State) -> None:
+        """Take ``state`` as the last good one (a copy): a state that passed, or a run's start."""
+        self._good = Kept.of(state, self._good)
+        self._good.take(state)
+
+    def check(self, state: State, rho: np.ndarray | None, keep: bool = True) -> Failure | None:
+        """The checks on the state after a step; with ``keep`` a state that passes becomes ``good``."""
+        failure = self._verdict(state, rho, extremes(state, rho))
+        if failure is None and keep:
+            self.keep(state)
+        return failure
+
+    def _verdict(self, state: State, rho: np.ndarray | None, ext: Extremes) -> Failure | None:
         self.maxima = ext.v_max, ext.a_max
         if not ext.finite:
             bad = ~(np.all(np.isfinite(state.x), axis=1) & np.all(np.isfinite(state.v), axis=1))
@@ -192,7 +250,7 @@ class Watchdog:
 def check_state(scene: Scene, state: State, rho: np.ndarray | None) -> Failure | None:
     """After a step: finite, inside a closed container's walls, below SPEED_LIMIT c0 and below
     DENSITY_LIMIT rho0 (fluid particles); see Watchdog.check."""
-    return Watchdog(scene).check(state, rho)
+    return Watchdog(scene).check(state, rho, keep=False)
 
 
 def _failure(state: State, bad: np.ndarray, worst: int, problem: str) -> Failure:
