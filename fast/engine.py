@@ -158,10 +158,12 @@ class FastEngine:
                        "offsets": offsets, "neighbours": neighbours}
 
     # -- steps 1-3 ------------------------------------------------------------------------------
-    def _rates(self, state: State, offsets, neighbours, with_rate: bool = False):
+    def _rates(self, state: State, offsets, neighbours, with_rate: bool = False, summation: np.ndarray | None = None):
         """rho, p, a, (with_rate and continuity density) d rho/dt, the shares of a that the energy budget
         books (the viscosity's, the walls', by name) and what the forces pass also took (``Fused``: the
-        particle shift's sums, the density diffusion's part), of the (cell-sorted) state over the neighbour list."""
+        particle shift's sums, the density diffusion's part), of the (cell-sorted) state over the neighbour list.
+        With summation density, ``summation`` (if given) gets the density pass's rho before the wall
+        model sets the walls' own."""
         passes, params, flags = self.passes, self.params, self.flags
         n, dim = state.x.shape
         g = gravity_ramp(state.t, self.ramp) * self.g
@@ -170,6 +172,8 @@ class FastEngine:
         else:
             rho = np.empty(n)
             passes.density(state.x, state.m, offsets, neighbours, self.box, params, rho)
+            if summation is not None:
+                np.copyto(summation, rho)
         p = np.zeros(n)
         if flags.pressure:
             passes.pressure(rho, params, p)
@@ -284,13 +288,14 @@ class FastEngine:
             work = state.copy()
             offsets, neighbours = self._build(work)
             back = self._back(state, work)
-        rho, p, a, drho, _, _ = self._rates(work, offsets, neighbours, with_rate=True)
+        fill = np.empty(state.n)  # sum_j m_j W_ij / rho0, self included: the density pass
+        rho, p, a, drho, _, _ = self._rates(work, offsets, neighbours, with_rate=True, summation=fill)
         out = Evaluation(rho=np.empty(state.n), p=np.empty(state.n), a=np.empty_like(state.x),
                          pairs=pairs_within(work.x, offsets, neighbours, self.box, self.support, self.scene.dim,
                                             self.flags.periodic))
         out.rho[back], out.p[back], out.a[back] = rho, p, a
-        fill = np.empty(state.n)  # sum_j m_j W_ij / rho0, self included: the density pass
-        self.passes.density(work.x, work.m, offsets, neighbours, self.box, self.params, fill)
+        if self.flags.continuity:  # the evolved density is not the sum: the density pass of its own
+            self.passes.density(work.x, work.m, offsets, neighbours, self.box, self.params, fill)
         out.fill = np.empty(state.n)
         out.fill[back] = fill / self.scene.fluid.rho0
         if drho is not None:

@@ -499,7 +499,8 @@ def test_the_watchdogs_one_pass_finds_what_numpy_finds(seed: int, poison: str, d
         state.v[k] = 1e308
     elif poison:
         getattr(state, poison[0])[k, -1] = np.inf if poison.endswith("inf") else np.nan
-    ext = extremes(state, rho)
+    passed, ext = extremes(state, rho)
+    assert passed == (ext.finite and not math.isnan(ext.rho_max))  # no bounds but finiteness (and a NaN rho)
     assert ext.finite == (poison[:1] not in ("x", "v"))
     if not ext.finite:
         return
@@ -536,6 +537,9 @@ def test_the_writer_writes_in_order_and_hands_its_error_to_the_run() -> None:
     writer.submit(lambda: done.append("later"), step=90)
     writer.wait()
     assert done[-1] == "later"
+    assert len(writers_alive()) == 1  # one thread served every job
+    writer.close()
+    assert writers_alive() == []
 
 
 def test_no_write_outlives_a_run_stopped_by_another_error(tmp_path: Path, monkeypatch) -> None:

@@ -639,3 +639,14 @@ def test_counted_particles_are_the_built_ones(path):
     scene = load_scene(path)
     state = make_state(scene)
     assert count_particles(scene) == (state.n_fluid, state.n - state.n_fluid)
+
+
+@pytest.mark.parametrize("name", sorted(p.stem for p in (Path(__file__).parents[1] / "scenes").glob("*.toml")))
+@pytest.mark.parametrize("v_max,a_max", [(0.0, 0.0), (0.0, 9.81), (2.5, 0.0), (1e3, 1e5)])
+def test_the_drivers_step_bound_is_the_stable_dt(name: str, v_max: float, a_max: float) -> None:
+    """StepBound, worked out once per run, gives stable_dt's bound exactly, for every shipped scene."""
+    from sph.core.scene import load_scene
+    from sph.core.timestep import StepBound, stable_dt
+
+    scene = load_scene(Path(__file__).parents[1] / "scenes" / f"{name}.toml")
+    assert StepBound(scene)(v_max, a_max) == stable_dt(scene, v_max, a_max)

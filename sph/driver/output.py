@@ -11,6 +11,7 @@ import errno
 import io
 import json
 import os
+import queue
 import re
 import shutil
 import subprocess
@@ -186,10 +187,17 @@ class Writer:
     output's arrays are held. A job's error (a full disk) is raised by the next ``submit`` or ``wait``,
     in the run's thread, as if the write had been made there; the driver waits before a checkpoint and
     before the report, so a checkpoint never names an output that is not on the disk, and on any other
-    way out of the run (``join_quietly``), so that no write outlives it."""
+    way out of the run (``join_quietly``), so that no write outlives it.
+
+    The thread serves every output of the run and ends with ``close`` (``join_quietly`` closes too): a
+    thread started per output cost the run 0.3 ms an output to start, a point of the driver's share on
+    the hydrostatic column."""
 
     def __init__(self) -> None:
         self._thread: threading.Thread | None = None
+        self._jobs: queue.SimpleQueue = queue.SimpleQueue()
+        self._idle = threading.Event()
+        self._idle.set()
         self._error: BaseException | None = None
         self._step = 0
         self.failed_at: int | None = None  # the step of the output whose writing failed
@@ -198,28 +206,43 @@ class Writer:
         """Write ``job`` (the output of ``step``) once the job before it is written."""
         self.wait()
         self._step = step
-        self._thread = threading.Thread(target=self._run, args=(job,), name="sph-writer")
-        self._thread.start()
+        if self._thread is None:
+            self._thread = threading.Thread(target=self._serve, name="sph-writer", daemon=True)
+            self._thread.start()
+        self._idle.clear()
+        self._jobs.put(job)
 
-    def _run(self, job: Callable[[], None]) -> None:
-        try:
-            job()
-        except BaseException as e:  # handed to the run's thread by wait()
-            self._error = e
+    def _serve(self) -> None:
+        while (job := self._jobs.get()) is not None:
+            try:
+                job()
+            except BaseException as e:  # handed to the run's thread by wait()
+                self._error = e
+            finally:
+                self._idle.set()
 
-    def join_quietly(self) -> None:
-        """Block until the pending job is written, dropping its error: for a run that stops on another
-        error (or a second Ctrl-C), which is the one to report; no write outlives the run."""
+    def close(self) -> None:
+        """Wait for the pending job (raising its error) and end the thread."""
         try:
             self.wait()
+        finally:
+            if self._thread is not None:
+                self._jobs.put(None)
+                self._thread.join()
+                self._thread = None
+
+    def join_quietly(self) -> None:
+        """Block until the pending job is written, dropping its error, and end the thread: for a run
+        that stops on another error (or a second Ctrl-C), which is the one to report; no write
+        outlives the run."""
+        try:
+            self.close()
         except BaseException:
             pass
 
     def wait(self) -> None:
         """Block until the pending job is written; raise its error, if it had one."""
-        if self._thread is not None:
-            self._thread.join()
-            self._thread = None
+        self._idle.wait()
         if self._error is not None:
             error, self._error = self._error, None
             self.failed_at = self._step

@@ -24,7 +24,7 @@ from sph.core.files import InputError
 from sph.core.protocol import RunDiverged, RunInterrupted
 from sph.core.scene import Scene, SceneError, with_changes
 from sph.core.state import State, make_state
-from sph.core.timestep import check_fixed_dt, stable_dt
+from sph.core.timestep import StepBound, check_fixed_dt
 from sph.driver.checkpoint import CHECKPOINT, load_checkpoint, save_checkpoint, start_run, write_scene
 from sph.driver.diagnostics import budget_summary, diagnostics, energy_budget, hydrostatic_check
 from sph.driver.engines import make_engine
@@ -43,17 +43,18 @@ def step_maxima(scene: Scene, state: State, maxima: tuple[float, float] | None =
         g = scene.effects.gravity
         return state.max_fluid_speed, (float(np.linalg.norm(g.g)) if g is not None else 0.0)
     if maxima is None:
-        ext = extremes(state)
+        _, ext = extremes(state)
         maxima = ext.v_max, ext.a_max
     return maxima
 
 
-def time_step(scene: Scene, state: State, maxima: tuple[float, float] | None = None) -> float:
+def time_step(scene: Scene, state: State, maxima: tuple[float, float] | None = None,
+              bound: StepBound | None = None) -> float:
     """The fixed dt, or cfl times the stability bound at the current |v|max and |a|max (``maxima``:
-    the watchdog's, when it has just checked this state)."""
+    the watchdog's, when it has just checked this state; ``bound``: the scene's, worked out once)."""
     if not isinstance(scene.time.dt, str):
         return scene.time.dt
-    dt = scene.time.cfl * stable_dt(scene, *step_maxima(scene, state, maxima))
+    dt = scene.time.cfl * (bound or StepBound(scene))(*step_maxima(scene, state, maxima))
     if not math.isfinite(dt):
         raise ValueError("no time-step bound applies (no pressure, viscosity, velocity or force): "
                          "give time.dt explicitly")
@@ -107,12 +108,15 @@ def simulate(scene: Scene, engine: str = "reference", out: str | Path | None = N
                 raise
         run = Run(scene, engine, eng, state, folder, keep_snapshots, stop)
         try:
-            run.probes.sample(eng, state)
-            run.record()
-        except KeyboardInterrupt:  # a second Ctrl-C before the first step
-            raise RunInterrupted(f"{scene.scene.name}: stopped by a second Ctrl-C before the first step; "
-                                 f"{run.discard_if_empty()}") from None
-        return run.advance(progress)
+            try:
+                run.probes.sample(eng, state)
+                run.record()
+            except KeyboardInterrupt:  # a second Ctrl-C before the first step
+                raise RunInterrupted(f"{scene.scene.name}: stopped by a second Ctrl-C before the first step; "
+                                     f"{run.discard_if_empty()}") from None
+            return run.advance(progress)
+        finally:
+            run.writer.join_quietly()  # on every way out the writer's thread ends with the run
 
 
 def resume(folder: str | Path, t_end: float | None = None, progress: bool = False,
@@ -154,7 +158,10 @@ def resume(folder: str | Path, t_end: float | None = None, progress: bool = Fals
             eng.book.restore(np.asarray(cp.driver.get("work", ()), dtype=float))
         except (ValueError, TypeError) as e:
             raise InputError(folder / CHECKPOINT, str(e), "driver") from None
-        return run.advance(progress)
+        try:
+            return run.advance(progress)
+        finally:
+            run.writer.join_quietly()  # on every way out the writer's thread ends with the run
 
 
 def output_bytes(scene: Scene, n: int) -> int:
@@ -210,6 +217,7 @@ class Run:
         self.timed = True           # engine_time covers the whole run (not so for an older checkpoint)
         self.checkpointed: int | None = None  # step of the last checkpoint written
         self.watchdog = Watchdog(scene)
+        self.bound = StepBound(scene)         # the stable time step's bound
         self.probes = Probes(scene)           # [[output.probe]]: sample times and series
         self.writer = Writer()                # the run folder's outputs, written beside the steps
 
@@ -269,7 +277,7 @@ class Run:
                     if self.folder is not None:
                         self.checkpoint()
                     self.stopped(f"interrupted by {stop[0]}" + (" before the first step" if state.step == 0 else ""))
-                dt = time_step(scene, state, self.watchdog.maxima)
+                dt = time_step(scene, state, self.watchdog.maxima, self.bound)
                 self.dt_first = self.dt_first or dt
                 self.take_step(land_on(dt, self.probes.next_time() - state.t), t_end)
                 self.probes.sample(self.eng, state)
@@ -372,7 +380,7 @@ class Run:
                 f"the run stopped; {self.last_checkpoint()} (after freeing space or fixing the folder)")
 
     def finish(self, status: str) -> RunResult:
-        self.writer.wait()
+        self.writer.close()
         state = self.state
         wall = self.wall_before + time.perf_counter() - self.start
         result = RunResult(scene=self.scene, engine=self.engine, snapshots=self.snapshots, records=self.records,

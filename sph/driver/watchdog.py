@@ -88,11 +88,15 @@ class Extremes(NamedTuple):
     rho_max: float
 
 
-def _extremes(x, v, a, rho, is_wall):
+def _extremes(x, v, a, rho, is_wall, bounds):
     """The one pass behind ``extremes``, compiled (``_compiled_extremes``), for d <= 3. Each particle's
     coordinates are held as scalars (a loop over d with the box in arrays ran at half the speed);
     the sum of x * 0 over the components is NaN exactly where one is not finite (each product first: a
-    sum of large finite coordinates could overflow); a NaN in |a|^2 or rho stays the maximum once met."""
+    sum of large finite coordinates could overflow); a NaN in |a|^2 or rho stays the maximum once met.
+
+    ``bounds`` holds the watchdog's: the walls' outer layer per axis (lower, upper; +-inf where none),
+    SPEED_LIMIT c0 and DENSITY_LIMIT rho0 (inf without rho); the pass also says whether the state
+    passes them, so that a state that does needs no more Python than the call."""
     n, d = x.shape
     poison = 0.0
     l0 = l1 = l2 = np.inf
@@ -118,7 +122,10 @@ def _extremes(x, v, a, rho, is_wall):
                 a2 = s
         if has_rho and (rho[i] > rho_max or rho[i] != rho[i]):
             rho_max = rho[i]
-    return poison == 0.0, (l0, l1, l2), (h0, h1, h2), math.sqrt(v2), math.sqrt(a2), rho_max
+    v_max, a_max = math.sqrt(v2), math.sqrt(a2)
+    passed = (poison == 0.0 and l0 >= bounds[0] and l1 >= bounds[1] and l2 >= bounds[2] and h0 <= bounds[3]
+              and h1 <= bounds[4] and h2 <= bounds[5] and v_max <= bounds[6] and (not has_rho or rho_max <= bounds[7]))
+    return passed, poison == 0.0, (l0, l1, l2), (h0, h1, h2), v_max, a_max, rho_max
 
 
 @lru_cache(maxsize=None)
@@ -127,14 +134,20 @@ def _compiled_extremes():
     return numba.njit(cache=True)(_extremes)
 
 
-def extremes(state: State, rho: np.ndarray | None = None) -> Extremes:
+NO_BOUNDS = np.array([-np.inf] * 3 + [np.inf] * 5)
+
+
+def extremes(state: State, rho: np.ndarray | None = None,
+             bounds: np.ndarray = NO_BOUNDS) -> tuple[bool, Extremes]:
     """One compiled pass over the state for everything the watchdog and the time step bound
-    need: a dozen NumPy reductions cost a 1 000-particle dam break a quarter of its engine time."""
-    a = state.a if state.a is not None else np.empty((0, state.dim))
-    rho = rho if rho is not None else np.empty(0)
-    finite, low, high, v_max, a_max, rho_max = _compiled_extremes()(state.x, state.v, a, rho, state.is_wall)
+    need (a dozen NumPy reductions cost a 1 000-particle dam break a quarter of its engine time):
+    whether the state passes ``bounds`` (``_extremes``), and the extremes."""
     d = state.dim
-    return Extremes(bool(finite), low[:d], high[:d], v_max, a_max, rho_max)
+    a = state.a if state.a is not None else np.empty((0, d))
+    rho = rho if rho is not None else np.empty(0)
+    passed, finite, low, high, v_max, a_max, rho_max = _compiled_extremes()(state.x, state.v, a, rho,
+                                                                            state.is_wall, bounds)
+    return passed, Extremes(finite, low[:d], high[:d], v_max, a_max, rho_max)
 
 
 class Kept:
@@ -146,16 +159,14 @@ class Kept:
         self.state = state.copy()
         self.sources = (state.m, state.is_wall, state.id)
 
-    @classmethod
-    def of(cls, state: State, kept: "Kept | None") -> "Kept":
-        """``kept`` if its arrays have the state's shapes, else a new copy of the state."""
-        if kept is not None and kept.state.x.shape == state.x.shape and (kept.state.a is None) == (
-                state.a is None) and (kept.state.rho is None) == (state.rho is None):
-            return kept
-        return cls(state)
+    def fits(self, state: State) -> bool:
+        """Has the copy the state's shapes (the same arrays present)?"""
+        kept = self.state
+        return (kept.x.shape == state.x.shape and (kept.a is None) == (state.a is None)
+                and (kept.rho is None) == (state.rho is None))
 
     def take(self, state: State) -> None:
-        """Make the copy equal to ``state``."""
+        """Make the copy equal to ``state`` (which fits)."""
         into = self.state
         np.copyto(into.x, state.x)
         np.copyto(into.v, state.v)
@@ -198,6 +209,12 @@ class Watchdog:
                           in enumerate(zip(box.lower, box.upper, scene.periodic)) if not periodic]
         self.maxima: tuple[float, float] | None = None
         self._good: Kept | None = None
+        lower, upper = [-math.inf] * 3, [math.inf] * 3
+        for a, lo, hi in self.walls:
+            lower[a], upper[a] = lo, hi
+        self._bounds = np.array(lower + upper + [self.speed_limit, self.rho_limit])  # extremes' bounds
+        self._no_rho = self._bounds.copy()
+        self._no_rho[7] = math.inf  # without a density to check
 
     @property
     def good(self) -> State | None:
@@ -206,18 +223,23 @@ class Watchdog:
 
     def keep(self, state: State) -> None:
         """Take ``state`` as the last good one (a copy): a state that passed, or a run's start."""
-        self._good = Kept.of(state, self._good)
-        self._good.take(state)
+        if self._good is None or not self._good.fits(state):
+            self._good = Kept(state)
+        else:
+            self._good.take(state)
 
     def check(self, state: State, rho: np.ndarray | None, keep: bool = True) -> Failure | None:
-        """The checks on the state after a step; with ``keep`` a state that passes becomes ``good``."""
-        failure = self._verdict(state, rho, extremes(state, rho))
+        """The checks on the state after a step; with ``keep`` a state that passes becomes ``good``.
+        The pass itself says whether the state passes; only one that does not is judged in Python."""
+        passed, ext = extremes(state, rho, self._bounds if rho is not None else self._no_rho)
+        self.maxima = ext.v_max, ext.a_max
+        failure = None if passed else self._verdict(state, rho, ext)
         if failure is None and keep:
             self.keep(state)
         return failure
 
     def _verdict(self, state: State, rho: np.ndarray | None, ext: Extremes) -> Failure | None:
-        self.maxima = ext.v_max, ext.a_max
+        """The failure the extremes show, with its worst particle looked up (None if none)."""
         if not ext.finite:
             bad = ~(np.all(np.isfinite(state.x), axis=1) & np.all(np.isfinite(state.v), axis=1))
             return _failure(state, bad, int(np.flatnonzero(bad)[0]), "non-finite positions or velocities")
