@@ -11,7 +11,7 @@ import numba
 from numba import prange
 
 from sph.fast.eos import tait_density_step
-from sph.fast.flags import ANTUONO, FASTMATH, FOURTAKAS, MOLTENI, Flags
+from sph.fast.flags import ANTUONO, FASTMATH, MOLTENI, Flags
 from sph.fast.geometry import components, separation
 from sph.fast.jit import loop
 from sph.fast.kernels import shape
@@ -39,6 +39,15 @@ def diffusion_fourtakas(rho_i, rho_j, V_j, dW_r, g_dot_x, rho0, k, inv_gamma):
 
 
 @numba.njit(cache=True, inline="always")
+def diffusion_velocity_free(DIFFUSION, rho_i, rho_j, V_j, dW_r, d0, d1, d2, g, rho0, k, inv_gamma):
+    """Molteni's or Fourtakas's pair term (DIFFUSION, a compile-time code), the two that need only
+    positions and densities: the continuity pass takes it, or the forces pass for the Euler schemes."""
+    if DIFFUSION == MOLTENI:
+        return diffusion_molteni(rho_i, rho_j, V_j, dW_r)
+    return diffusion_fourtakas(rho_i, rho_j, V_j, dW_r, g[0] * d0 + g[1] * d1 + g[2] * d2, rho0, k, inv_gamma)
+
+
+@numba.njit(cache=True, inline="always")
 def diffusion_antuono(rho_i, rho_j, V_j, dW_r, linear):
     """Molteni's term with rho_j - rho_i less ``linear`` = 1/2 (grad rho_i^L + grad rho_j^L) . x_ji, the part
     a linear density field explains (Antuono et al. 2010, eq. 8)."""
@@ -50,7 +59,7 @@ def compile_continuity(flags: Flags) -> Callable:
     KERNEL, DIM = flags.kernel, flags.dim
     PX, PY, PZ = flags.periodic
     DIFFUSION, ADAMI = flags.diffusion, flags.adami
-    GIVEN = flags.diffusion_at_forces and DIFFUSION != ANTUONO  # D_i taken by the forces pass
+    GIVEN = flags.term_at_forces  # D_i taken by the forces pass
 
     @loop(fastmath=FASTMATH)
     def continuity(x, v, m, rho, V, is_wall, offsets, neighbours, box, g, params, G, drho, D):
@@ -83,14 +92,12 @@ def compile_continuity(flags: Flags) -> Callable:
                 v_dot_x = (v_i[0] - v_j[0]) * d0 + (v_i[1] - v_j[1]) * d1 + (v_i[2] - v_j[2]) * d2
                 rate += continuity_rate(m[j], v_dot_x, dW_r)
                 if DIFFUSION != 0 and not GIVEN and not is_wall[i] and not is_wall[j]:
-                    if DIFFUSION == MOLTENI:
-                        diffusion += diffusion_molteni(rho[i], rho[j], V[j], dW_r)
-                    elif DIFFUSION == FOURTAKAS:
-                        g_dot_x = g[0] * d0 + g[1] * d1 + g[2] * d2
-                        diffusion += diffusion_fourtakas(rho[i], rho[j], V[j], dW_r, g_dot_x, rho0, k, inv_gamma)
-                    elif DIFFUSION == ANTUONO:  # . x_ji = -(. x_ij)
+                    if DIFFUSION == ANTUONO:  # . x_ji = -(. x_ij)
                         linear = -0.5 * ((G[i, 0] + G[j, 0]) * d0 + (G[i, 1] + G[j, 1]) * d1 + (G[i, 2] + G[j, 2]) * d2)
                         diffusion += diffusion_antuono(rho[i], rho[j], V[j], dW_r, linear)
+                    else:
+                        diffusion += diffusion_velocity_free(DIFFUSION, rho[i], rho[j], V[j], dW_r, d0, d1, d2, g,
+                                                             rho0, k, inv_gamma)
             if GIVEN:
                 drho[i] = rate + D[i]
             elif DIFFUSION != 0:

@@ -189,9 +189,8 @@ class FastEngine:
         if flags.damping:
             params = params._replace(zeta=velocity_damping_rate(state.t, self.damping.rate, self.damping.duration))
         shift_sums = np.empty((n, SUMS)) if flags.shifting else self._none
-        at_forces = flags.diffusion_at_forces
-        gradient = np.empty((n, 3)) if at_forces and flags.diffusion == ANTUONO else None
-        diffusion = np.empty(n) if at_forces and flags.diffusion != ANTUONO else None
+        gradient = np.empty((n, 3)) if flags.gradient_at_forces else None
+        diffusion = np.empty(n) if flags.term_at_forces else None
         passes.forces(state.x, v, state.m, rho, p, V, p_over_rho2, state.is_wall, offsets, neighbours,
                       self.box, g, params, a, a_visc, a_wall, shift_sums,
                       gradient if gradient is not None else self._none,
@@ -216,14 +215,13 @@ class FastEngine:
             raise RuntimeError("fast engine: the density rate needs the density diffusion's part that the forces "
                                "pass at these positions takes, and none was taken over this list")
         drho = np.empty(state.n)
-        D = fused.diffusion if flags.diffusion_at_forces and flags.diffusion != ANTUONO else (
-            np.empty(state.n) if flags.diffusion else self._none[0])
+        D = fused.diffusion if flags.term_at_forces else (np.empty(state.n) if flags.diffusion else self._none[0])
         G = self._none
-        if flags.diffusion == ANTUONO:  # the renormalised gradients over the fluid neighbours
-            G = fused.gradient if flags.diffusion_at_forces else np.empty((state.n, 3))
-            if not flags.diffusion_at_forces:
-                self.passes.density_gradient(state.x, V, rho, state.is_wall, offsets, neighbours, self.box,
-                                             self.params, G)
+        if flags.gradient_at_forces:
+            G = fused.gradient
+        elif flags.diffusion == ANTUONO:  # the renormalised gradients over the fluid neighbours, by their pass
+            G = np.empty((state.n, 3))
+            self.passes.density_gradient(state.x, V, rho, state.is_wall, offsets, neighbours, self.box, self.params, G)
         self.passes.continuity(state.x, state.v, state.m, rho, V, state.is_wall, offsets, neighbours, self.box,
                                g, self.params, G, drho, D)
         return drho, (D if self.flags.diffusion else None)

@@ -50,6 +50,16 @@ class Flags(NamedTuple):
                                # gradients, Molteni's or Fourtakas's whole term): the Euler schemes take the density
                                # rate at the forces' positions and densities
 
+    @property
+    def gradient_at_forces(self) -> bool:
+        """The forces pass takes Antuono's renormalised gradients (its diffusion needs G_j: the continuity pass)."""
+        return self.diffusion_at_forces and self.diffusion == ANTUONO
+
+    @property
+    def term_at_forces(self) -> bool:
+        """The forces pass takes Molteni's or Fourtakas's whole term D_i (neither depends on the velocities)."""
+        return self.diffusion_at_forces and self.diffusion != ANTUONO
+
 
 class Params(NamedTuple):
     """The run-time numbers of the passes (SI units); gravity travels apart, as a (3,) array."""

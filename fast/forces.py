@@ -18,9 +18,9 @@ from typing import Callable
 import numba
 from numba import prange
 
-from sph.fast.continuity import diffusion_fourtakas, diffusion_molteni
+from sph.fast.continuity import diffusion_velocity_free
 from sph.fast.correction import apply, gradient_pair, inverse, moments_pair
-from sph.fast.flags import ANTUONO, ARTIFICIAL, FASTMATH, FOURTAKAS, LAPLACIAN, MOLTENI, MORRIS, Flags
+from sph.fast.flags import ARTIFICIAL, FASTMATH, LAPLACIAN, MORRIS, Flags
 from sph.fast.geometry import components, separation
 from sph.fast.jit import loop
 from sph.fast.kernels import shape
@@ -118,9 +118,7 @@ def compile_forces(flags: Flags) -> Callable:
     PX, PY, PZ = flags.periodic
     LECTURE, PRESSURE, GRAVITY, VISCOSITY = flags.lecture, flags.pressure, flags.gravity, flags.viscosity
     DAMPING, CORRECTION, WALLS, SHIFT = flags.damping, flags.correction, flags.walls, flags.shifting
-    DIFFUSION, AT_FORCES = flags.diffusion, flags.diffusion_at_forces
-    GRADIENT = AT_FORCES and DIFFUSION == ANTUONO  # Antuono's gradients; Molteni's, Fourtakas's whole term:
-    TERM = AT_FORCES and (DIFFUSION == MOLTENI or DIFFUSION == FOURTAKAS)  # neither depends on the velocities
+    DIFFUSION, GRADIENT, TERM = flags.diffusion, flags.gradient_at_forces, flags.term_at_forces
 
     @loop(fastmath=FASTMATH)
     def forces(x, v, m, rho, p, V, p_over_rho2, is_wall, offsets, neighbours, box, g, params, a, a_visc, a_wall,
@@ -253,11 +251,8 @@ def compile_forces(flags: Flags) -> Callable:
                     M_f = moments_pair(M_f, dW_V, d0, d1, d2)
                     g_f = gradient_pair(g_f, (rho_j - rho_i) * dW_V, d0, d1, d2)
                 if TERM and not is_wall[j]:
-                    if DIFFUSION == MOLTENI:
-                        diffusion += diffusion_molteni(rho_i, rho_j, V[j], dW_r)
-                    else:
-                        g_dot_x = g[0] * d0 + g[1] * d1 + g[2] * d2
-                        diffusion += diffusion_fourtakas(rho_i, rho_j, V[j], dW_r, g_dot_x, rho0, k, inv_gamma)
+                    diffusion += diffusion_velocity_free(DIFFUSION, rho_i, rho_j, V[j], dW_r, d0, d1, d2, g, rho0, k,
+                                                         inv_gamma)
             if CORRECTION:
                 L_i = inverse(M_c[0], M_c[1], M_c[2], M_c[3], M_c[4], M_c[5], DIM)
                 c_0, c_1, c_2 = apply(L_i, (b0, b1, b2))

@@ -644,9 +644,17 @@ def test_counted_particles_are_the_built_ones(path):
 @pytest.mark.parametrize("name", sorted(p.stem for p in (Path(__file__).parents[1] / "scenes").glob("*.toml")))
 @pytest.mark.parametrize("v_max,a_max", [(0.0, 0.0), (0.0, 9.81), (2.5, 0.0), (1e3, 1e5)])
 def test_the_drivers_step_bound_is_the_stable_dt(name: str, v_max: float, a_max: float) -> None:
-    """StepBound, worked out once per run, gives stable_dt's bound exactly, for every shipped scene."""
+    """StepBound, worked out once per run, gives the module's three bounds, written out here from their
+    formulas (0.25 h / (c0 + |v|), 0.125 h^2 rho0 / mu, 0.25 sqrt(h / |a|)), for every shipped scene."""
     from sph.core.scene import load_scene
-    from sph.core.timestep import StepBound, stable_dt
+    from sph.core.timestep import StepBound, dt_bounds, stable_dt
 
     scene = load_scene(Path(__file__).parents[1] / "scenes" / f"{name}.toml")
-    assert StepBound(scene)(v_max, a_max) == stable_dt(scene, v_max, a_max)
+    h, visc = scene.discretisation.h, scene.effects.viscosity
+    expected = {"acoustic": 0.25 * h / (scene.c0 + v_max)} if scene.c0 > 0 or v_max > 0 else {}
+    if visc is not None and visc.mu:
+        expected["viscous"] = 0.125 * h**2 * scene.fluid.rho0 / visc.mu
+    if a_max > 0:
+        expected["body"] = 0.25 * math.sqrt(h / a_max)
+    assert dt_bounds(scene, v_max, a_max) == pytest.approx(expected, rel=1e-15)
+    assert StepBound(scene)(v_max, a_max) == stable_dt(scene, v_max, a_max) == pytest.approx(min(expected.values()))

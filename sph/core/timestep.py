@@ -14,54 +14,40 @@ import numpy as np
 from sph.core.scene import Scene, SceneError
 
 
-def acoustic_bound(h: float, c0: float, v_max: float) -> float:
-    return 0.25 * h / (c0 + v_max)
-
-
-def viscous_bound(h: float, rho0: float, mu: float) -> float:
-    return 0.125 * h**2 * rho0 / mu
-
-
-def body_bound(h: float, a_max: float) -> float:
-    return 0.25 * math.sqrt(h / a_max)
-
-
-def dt_bounds(scene: Scene, v_max: float, a_max: float) -> dict[str, float]:
-    """Each bound that applies, by name: acoustic, viscous, body (the module's formulas)."""
-    h = scene.discretisation.h
-    bounds = {}
-    if scene.c0 > 0 or v_max > 0:
-        bounds["acoustic"] = acoustic_bound(h, scene.c0, v_max)
-    visc = scene.effects.viscosity
-    if visc is not None and visc.mu:
-        bounds["viscous"] = viscous_bound(h, scene.fluid.rho0, visc.mu)
-    if a_max > 0:
-        bounds["body"] = body_bound(h, a_max)
-    return bounds
-
-
-def stable_dt(scene: Scene, v_max: float, a_max: float) -> float:
-    """The largest stable step for the scene at the given velocity and acceleration maxima."""
-    return min(dt_bounds(scene, v_max, a_max).values(), default=math.inf)
-
-
 class StepBound:
-    """``stable_dt`` of one scene with its numbers looked up once: the run driver asks at every step,
-    and the lookups and the dict of named bounds cost a 1 000-particle scene half a point of its
-    driver's share."""
+    """The scene's stable step as a function of |v|max and |a|max (the module's formulas), with the
+    scene's numbers looked up once: the run driver asks at every step, where the lookups and a dict
+    of named bounds cost a 1 000-particle scene half a point of its driver's share. A bound that
+    does not apply is inf."""
 
     def __init__(self, scene: Scene):
         self.h, self.c0 = scene.discretisation.h, scene.c0
         visc = scene.effects.viscosity
-        self.viscous = viscous_bound(self.h, scene.fluid.rho0, visc.mu) if visc is not None and visc.mu else math.inf
+        self.viscous = 0.125 * self.h**2 * scene.fluid.rho0 / visc.mu if visc is not None and visc.mu else math.inf
+
+    def acoustic(self, v_max: float) -> float:
+        return 0.25 * self.h / (self.c0 + v_max) if self.c0 > 0 or v_max > 0 else math.inf
+
+    def body(self, a_max: float) -> float:
+        return 0.25 * math.sqrt(self.h / a_max) if a_max > 0 else math.inf
 
     def __call__(self, v_max: float, a_max: float) -> float:
-        dt = self.viscous
-        if self.c0 > 0 or v_max > 0:
-            dt = min(dt, acoustic_bound(self.h, self.c0, v_max))
-        if a_max > 0:
-            dt = min(dt, body_bound(self.h, a_max))
-        return dt
+        return min(self.acoustic(v_max), self.viscous, self.body(a_max))
+
+    def bounds(self, v_max: float, a_max: float) -> dict[str, float]:
+        """Each bound that applies, by name: acoustic, viscous, body."""
+        named = {"acoustic": self.acoustic(v_max), "viscous": self.viscous, "body": self.body(a_max)}
+        return {name: bound for name, bound in named.items() if bound < math.inf}
+
+
+def dt_bounds(scene: Scene, v_max: float, a_max: float) -> dict[str, float]:
+    """Each bound that applies, by name: acoustic, viscous, body (the module's formulas)."""
+    return StepBound(scene).bounds(v_max, a_max)
+
+
+def stable_dt(scene: Scene, v_max: float, a_max: float) -> float:
+    """The largest stable step for the scene at the given velocity and acceleration maxima."""
+    return StepBound(scene)(v_max, a_max)
 
 
 def initial_bound(scene: Scene, v: np.ndarray) -> float:

@@ -95,7 +95,7 @@ def _extremes(x, v, a, rho, is_wall, bounds):
     sum of large finite coordinates could overflow); a NaN in |a|^2 or rho stays the maximum once met.
 
     ``bounds`` holds the watchdog's: the walls' outer layer per axis (lower, upper; +-inf where none),
-    SPEED_LIMIT c0 and DENSITY_LIMIT rho0 (inf without rho); the pass also says whether the state
+    SPEED_LIMIT c0 and DENSITY_LIMIT rho0 (not checked without rho); the pass also says whether the state
     passes them, so that a state that does needs no more Python than the call."""
     n, d = x.shape
     poison = 0.0
@@ -213,8 +213,6 @@ class Watchdog:
         for a, lo, hi in self.walls:
             lower[a], upper[a] = lo, hi
         self._bounds = np.array(lower + upper + [self.speed_limit, self.rho_limit])  # extremes' bounds
-        self._no_rho = self._bounds.copy()
-        self._no_rho[7] = math.inf  # without a density to check
 
     @property
     def good(self) -> State | None:
@@ -231,7 +229,7 @@ class Watchdog:
     def check(self, state: State, rho: np.ndarray | None, keep: bool = True) -> Failure | None:
         """The checks on the state after a step; with ``keep`` a state that passes becomes ``good``.
         The pass itself says whether the state passes; only one that does not is judged in Python."""
-        passed, ext = extremes(state, rho, self._bounds if rho is not None else self._no_rho)
+        passed, ext = extremes(state, rho, self._bounds)
         self.maxima = ext.v_max, ext.a_max
         failure = None if passed else self._verdict(state, rho, ext)
         if failure is None and keep:
