@@ -10,6 +10,7 @@ from typing import Callable
 import numba
 from numba import prange
 
+from sph.fast.correction import RHO, VOLUME, row_gradient
 from sph.fast.eos import tait_density_step
 from sph.fast.flags import ANTUONO, FASTMATH, MOLTENI, Flags
 from sph.fast.geometry import components, separation
@@ -65,13 +66,14 @@ def compile_continuity(flags: Flags) -> Callable:
     GIVEN = flags.term_at_forces  # D_i taken by the forces pass
 
     @loop(fastmath=FASTMATH)
-    def continuity(x, v, m, rho, V, is_wall, offsets, neighbours, box, g, params, G, drho, D):
+    def continuity(x, v, m, rho, V, is_wall, offsets, neighbours, box, g, params, rows, drho, D):
         """d rho_i/dt = sum_j m_j v_ij . gradW_ij + delta h c0 sum_{j fluid} psi_ij . gradW_ij V_j for
         every particle (walls at rest; the diffusion between fluid particles only); 0 for Adami
         walls, whose density the wall model sets. With diffusion ``D`` gets its term D_i alone, or
         holds it where the forces pass took it at these positions and densities (GIVEN: the Euler
         schemes, Molteni's and Fourtakas's terms, which do not depend on the velocities); Antuono's
-        reads the renormalised density gradients ``G`` (density_gradient, or the forces pass)."""
+        reads the renormalised density gradients, with rho_j and V_j, from Antuono's ``rows``
+        (fast/correction.py; density_gradient, or the forces pass), where a wall's V_j = 0 leaves it out."""
         h, norm, support2 = params.h, params.norm, params.support2
         grad_norm = norm / (h * h)  # W'/r = C_d / h^(d+2) * (w'/q)
         scale = DIFFUSION_SCALE * params.delta * h * params.c0
@@ -85,6 +87,8 @@ def compile_continuity(flags: Flags) -> Callable:
             rate = 0.0
             diffusion = 0.0
             v_i = components(v, i, DIM)
+            diffuses = DIFFUSION != 0 and not GIVEN and not is_wall[i]  # between fluid particles
+            G_i = row_gradient(rows, i, DIM) if DIFFUSION == ANTUONO else (0.0, 0.0, 0.0)
             for t in range(offsets[i], offsets[i + 1]):
                 j = neighbours[t]
                 d0, d1, d2, r2 = separation(x, i, j, box, DIM, PX, PY, PZ)
@@ -94,13 +98,13 @@ def compile_continuity(flags: Flags) -> Callable:
                 v_j = components(v, j, DIM)
                 v_dot_x = (v_i[0] - v_j[0]) * d0 + (v_i[1] - v_j[1]) * d1 + (v_i[2] - v_j[2]) * d2
                 rate += continuity_rate(m[j], v_dot_x, dW_r)
-                if DIFFUSION != 0 and not GIVEN and not is_wall[i] and not is_wall[j]:
-                    if DIFFUSION == ANTUONO:
-                        difference = difference_antuono(rho[i], rho[j], (G[i, 0] + G[j, 0]) * d0
-                                                        + (G[i, 1] + G[j, 1]) * d1 + (G[i, 2] + G[j, 2]) * d2)
-                    else:
-                        difference = difference_velocity_free(DIFFUSION, rho[i], rho[j], d0, d1, d2, g, rho0, k,
-                                                              inv_gamma)
+                if diffuses and DIFFUSION == ANTUONO:  # a wall j: V_j = 0 in its row
+                    G_j = row_gradient(rows, j, DIM)
+                    difference = difference_antuono(rho[i], rows[j, RHO], (G_i[0] + G_j[0]) * d0
+                                                    + (G_i[1] + G_j[1]) * d1 + (G_i[2] + G_j[2]) * d2)
+                    diffusion += difference * (dW_r * rows[j, VOLUME])
+                elif diffuses and not is_wall[j]:
+                    difference = difference_velocity_free(DIFFUSION, rho[i], rho[j], d0, d1, d2, g, rho0, k, inv_gamma)
                     diffusion += difference * (dW_r * V[j])
             if GIVEN:
                 drho[i] = rate + D[i]

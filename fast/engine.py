@@ -20,6 +20,7 @@ from sph.core.scene import Scene
 from sph.core.state import State, ball_count, state_bytes
 from sph.fast.budget import diffusion_power, fluid_work, power_sums
 from sph.fast.cells import cell_of, counting_sort, make_grid
+from sph.fast.correction import row_width
 from sph.fast.flags import ANTUONO, flags_for, params_for
 from sph.fast.forces import gravity_ramp, velocity_damping_rate
 from sph.fast.integrate import INTEGRATORS, drift
@@ -55,16 +56,15 @@ def _permute(array: np.ndarray, order: np.ndarray) -> np.ndarray:
 
 class Fused(NamedTuple):
     """What the forces pass also took at its positions, for the step to reuse (None where not taken):
-    the particle shift's sums (always, with shifting) and, for the Euler schemes, Antuono's density
-    gradients with the volumes V_i = m_i / rho_i at the same densities, or Molteni's or Fourtakas's
-    diffusion term D (Flags.diffusion_at_forces)."""
+    the particle shift's sums (always, with shifting) and, for the Euler schemes, Antuono's rows (its
+    density gradients with the densities and fluid volumes they were taken at, fast/correction.py) or
+    Molteni's or Fourtakas's diffusion term D (Flags.diffusion_at_forces)."""
     shift_sums: np.ndarray | None
-    gradient: np.ndarray | None
+    rows: np.ndarray | None
     diffusion: np.ndarray | None
-    volumes: np.ndarray | None
 
 
-NOT_FUSED = Fused(None, None, None, None)
+NOT_FUSED = Fused(None, None, None)
 
 
 class FastEngine:
@@ -163,8 +163,8 @@ class FastEngine:
     def _rates(self, state: State, offsets, neighbours, with_rate: bool = False, summation: np.ndarray | None = None):
         """rho, p, a, (with_rate and continuity density) d rho/dt, the (power, drift) sums of the shares of
         a that the energy budget books (the viscosity's, the walls', by name; the forces pass sums them) and
-        what the forces pass also took (``Fused``: the particle shift's sums, the density diffusion's part,
-        the volumes), of the (cell-sorted) state over the neighbour list.
+        what the forces pass also took (``Fused``: the particle shift's sums, the density diffusion's part),
+        of the (cell-sorted) state over the neighbour list.
         With summation density, ``summation`` (if given) gets the density pass's rho before the wall
         model sets the walls' own."""
         passes, params, flags = self.passes, self.params, self.flags
@@ -190,15 +190,14 @@ class FastEngine:
         if flags.damping:
             params = params._replace(zeta=velocity_damping_rate(state.t, self.damping.rate, self.damping.duration))
         shift_sums = np.empty((n, SUMS)) if flags.shifting else self._none
-        gradient = np.empty((n, 3)) if flags.gradient_at_forces else None
+        rows = np.empty((n, row_width(dim))) if flags.gradient_at_forces else None  # Antuono's
         diffusion = np.empty(n) if flags.term_at_forces else None
         visc_power, visc_drift, wall_power, wall_drift = passes.forces(
                       state.x, v, state.m, rho, p, V, p_over_rho2, state.is_wall, offsets, neighbours,
                       self.box, g, params, a, shift_sums,
-                      gradient if gradient is not None else self._none,
+                      rows if rows is not None else self._none,
                       diffusion if diffusion is not None else self._none[0])
-        fused = Fused(shift_sums if flags.shifting else None, gradient, diffusion,
-                      V if flags.gradient_at_forces else None)  # fluid rows: m / rho of the state's rho
+        fused = Fused(shift_sums if flags.shifting else None, rows, diffusion)
         drho = (self._density_rate(state, offsets, neighbours, rho, V, g, fused)[0]
                 if with_rate and flags.continuity else None)
         powers = {}  # the energy budget's (power, drift) of the viscosity's and the walls' shares of a
@@ -211,22 +210,23 @@ class FastEngine:
     def _density_rate(self, state: State, offsets, neighbours, rho, V, g,
                       fused: Fused = NOT_FUSED) -> tuple[np.ndarray, np.ndarray | None]:
         """d rho/dt and, with density diffusion, its diffusion term D alone. What the forces pass took
-        at these positions and densities (``fused``: Antuono's gradients, or D itself) is used; else the
-        continuity pass takes D, and Antuono's gradients come from their own pass."""
+        at these positions and densities (``fused``: Antuono's rows, or D itself) is used; else the
+        continuity pass takes D, and Antuono's rows come from the gradient's own pass."""
         flags = self.flags
-        if flags.diffusion_at_forces and fused.gradient is None and fused.diffusion is None:
+        if flags.diffusion_at_forces and fused.rows is None and fused.diffusion is None:
             raise RuntimeError("fast engine: the density rate needs the density diffusion's part that the forces "
                                "pass at these positions takes, and none was taken over this list")
         drho = np.empty(state.n)
         D = fused.diffusion if flags.term_at_forces else (np.empty(state.n) if flags.diffusion else self._none[0])
-        G = self._none
+        rows = self._none  # Antuono's rows (fast/correction.py)
         if flags.gradient_at_forces:
-            G = fused.gradient
+            rows = fused.rows
         elif flags.diffusion == ANTUONO:  # the renormalised gradients over the fluid neighbours, by their pass
-            G = np.empty((state.n, 3))
-            self.passes.density_gradient(state.x, V, rho, state.is_wall, offsets, neighbours, self.box, self.params, G)
+            rows = np.empty((state.n, row_width(state.dim)))
+            self.passes.density_gradient(state.x, V, rho, state.is_wall, offsets, neighbours, self.box, self.params,
+                                         rows)
         self.passes.continuity(state.x, state.v, state.m, rho, V, state.is_wall, offsets, neighbours, self.box,
-                               g, self.params, G, drho, D)
+                               g, self.params, rows, drho, D)
         return drho, (D if self.flags.diffusion else None)
 
     def acceleration(self, state: State) -> np.ndarray:
@@ -269,12 +269,10 @@ class FastEngine:
         updated velocity); may sort the state first, like ``acceleration``. With density diffusion the
         energy budget is given its power sum_i m_i (p_i / rho_i^2) D_i."""
         offsets, neighbours = self._neighbours(state)
-        fused = NOT_FUSED._replace(gradient=self._take_fused("gradient"), diffusion=self._take_fused("diffusion"),
-                                   volumes=self._take_fused("volumes"))
-        # V_j only where the continuity pass takes a diffusion term itself (Molteni's, Fourtakas's, Antuono's)
-        V = fused.volumes
-        if V is None:
-            V = state.m / state.rho if self.flags.diffusion and fused.diffusion is None else self._none[0]
+        fused = NOT_FUSED._replace(rows=self._take_fused("rows"), diffusion=self._take_fused("diffusion"))
+        # V_j only where the continuity pass or the gradient's pass takes the diffusion itself (leapfrog)
+        taken = fused.rows is not None or fused.diffusion is not None
+        V = state.m / state.rho if self.flags.diffusion and not taken else self._none[0]
         drho, D = self._density_rate(state, offsets, neighbours, state.rho, V,
                                      gravity_ramp(state.t, self.ramp) * self.g, fused)
         if D is not None:

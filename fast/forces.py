@@ -19,7 +19,7 @@ import numba
 from numba import prange
 
 from sph.fast.continuity import DIFFUSION_SCALE, difference_velocity_free
-from sph.fast.correction import apply, gradient_pair, inverse, moments_pair
+from sph.fast.correction import apply, gradient_pair, inverse, moments_pair, write_row
 from sph.fast.flags import ARTIFICIAL, FASTMATH, LAPLACIAN, MORRIS, Flags
 from sph.fast.geometry import components, separation
 from sph.fast.jit import loop
@@ -132,7 +132,8 @@ def compile_forces(flags: Flags) -> Callable:
     DIFFUSION, GRADIENT, TERM = flags.diffusion, flags.gradient_at_forces, flags.term_at_forces
 
     @loop(fastmath=FASTMATH)
-    def forces(x, v, m, rho, p, V, p_over_rho2, is_wall, offsets, neighbours, box, g, params, a, shift_sums, G, D):
+    def forces(x, v, m, rho, p, V, p_over_rho2, is_wall, offsets, neighbours, box, g, params, a, shift_sums, rows,
+               D):
         """a_i = gravity + pressure term + viscosity term for every fluid particle i, 0 for walls
         (``v`` holds the velocities the wall model gives the wall particles); with CORRECTION the
         pressure term along L_i gradW_ij, L_i = M_i^(-1) taken here (below). Returns the energy budget's
@@ -140,7 +141,7 @@ def compile_forces(flags: Flags) -> Callable:
         the viscosity's share s_i of a_i and for the walls' own share of the pressure term (zeros for a
         term the scene lacks): summed here, the shares are never stored. With SHIFT, ``shift_sums`` the particle
         shift's sums at these positions (fast/shifting.py), which saves the shift its own pass; with
-        GRADIENT, ``G`` Antuono's renormalised density gradient over the fluid neighbours
+        GRADIENT, Antuono's ``rows``, with the renormalised density gradient over the fluid neighbours
         (fast/correction.py), and with TERM, ``D`` Molteni's or Fourtakas's diffusion term D_i
         (fast/continuity.py), which save the density rate at these positions a pass or its diffusion.
 
@@ -182,8 +183,7 @@ def compile_forces(flags: Flags) -> Callable:
             diffusion = 0.0  # Molteni's or Fourtakas's sum, fluid neighbours
             if is_wall[i]:
                 if GRADIENT:
-                    for comp in range(3):
-                        G[i, comp] = 0.0
+                    write_row(rows, i, rho[i], 0.0, (0.0, 0.0, 0.0), DIM)
                 if TERM:
                     D[i] = 0.0
                 if SHIFT:
@@ -260,7 +260,7 @@ def compile_forces(flags: Flags) -> Callable:
                 if GRADIENT and not is_wall[j]:
                     dW_V = V[j] * dW_r
                     M_f = moments_pair(M_f, dW_V, d0, d1, d2)
-                    g_f = gradient_pair(g_f, (rho_j - rho_i) * dW_V, d0, d1, d2)
+                    g_f = gradient_pair(g_f, rho_j - rho_i, dW_V, d0, d1, d2)
                 if TERM and not is_wall[j]:
                     diffusion += difference_velocity_free(DIFFUSION, rho_i, rho_j, d0, d1, d2, g, rho0, k,
                                                           inv_gamma) * (dW_r * V[j])
@@ -273,7 +273,8 @@ def compile_forces(flags: Flags) -> Callable:
                 if WALLS:
                     w0, w1, w2 = apply(L_i, (w0, w1, w2))
             if GRADIENT:
-                G[i, 0], G[i, 1], G[i, 2] = apply(inverse(M_f[0], M_f[1], M_f[2], M_f[3], M_f[4], M_f[5], DIM), g_f)
+                G_i = apply(inverse(M_f[0], M_f[1], M_f[2], M_f[3], M_f[4], M_f[5], DIM), g_f)
+                write_row(rows, i, rho_i, V_i, G_i, DIM)
             if TERM:
                 D[i] = scale * diffusion
             if GRAVITY:

@@ -32,10 +32,10 @@ class Passes(NamedTuple):
     pressure: Callable      # (rho, params, p)
     walls: Callable         # Adami: (x, v, rho, p, is_wall, offsets, neighbours, box, g, params, v_eff)
     per_particle: Callable  # (m, rho, p, V, p_over_rho2)
-    continuity: Callable    # (x, v, m, rho, V, is_wall, offsets, neighbours, box, g, params, G, drho, D)
-    density_gradient: Callable  # Antuono's: (x, V, rho, is_wall, offsets, neighbours, box, params, G)
+    continuity: Callable    # (x, v, m, rho, V, is_wall, offsets, neighbours, box, g, params, rows, drho, D)
+    density_gradient: Callable  # Antuono's rows: (x, V, rho, is_wall, offsets, neighbours, box, params, rows)
     forces: Callable        # (x, v, m, rho, p, V, p_over_rho2, is_wall, offsets, neighbours, box, g, params, a,
-                            #  shift_sums, G, D) -> the energy budget's power sums
+                            #  shift_sums, rows, D) -> the energy budget's power sums
     interpolate: Callable   # (points, x, V, values, cell_lower, edge, count, start, periodic, box, params, out, shepard)
     shift_sums: Callable    # (x, m, is_wall, offsets, neighbours, box, params, sums)
     displacement: Callable  # the shift from its sums: (sums, is_wall, scale, dr)

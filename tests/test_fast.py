@@ -19,6 +19,7 @@ from sph.core import registry
 from sph.core.protocol import RunDiverged
 from sph.driver.engines import make_engine
 from sph.fast.cells import cell_coords, cell_of, counting_sort, make_grid, n_pieces, neighbour_range
+from sph.fast.correction import GRADIENT, VOLUME
 from sph.verification.cases.crosscheck import QUICK, REMEDY_FACTORS, remedy_allowed, remedy_name, remedy_rows, remedy_scene
 from sph.verification.covering import covered, pairwise
 from sph.verification.crosscheck import RTOL_EVALUATION, RTOL_POSITIONS, crosscheck
@@ -220,15 +221,18 @@ def test_the_forces_pass_takes_antuonos_gradients_for_the_euler_schemes(config, 
     state = _random_state(scene, 0.3, 0.2, 0.5, seed=13)
     state.rho = state.m / (scene.discretisation.dx ** scene.dim) * (1 + 0.01 * np.sin(7 * state.x[:, -1]))
     engine.acceleration(state)  # sorts the state into cell order, takes the gradients
-    fused = engine._fused.gradient
+    fused = engine._fused.rows  # Antuono's rows: rho, V (0 for walls), G
     offsets, neighbours = engine._neighbours(state)
-    alone = np.empty((state.n, 3))
+    alone = np.empty_like(fused)
     rates = engine._rates(state, offsets, neighbours)  # the densities and volumes the forces pass saw
     V = state.m / rates[0]
     engine.passes.density_gradient(state.x, V, rates[0], state.is_wall, offsets, neighbours, engine.box,
                                    engine.params, alone)
-    assert np.any(alone[~state.is_wall, :scene.dim] != 0.0)
-    np.testing.assert_allclose(fused, alone, rtol=1e-12, atol=1e-12 * np.abs(alone).max())
+    G_fused, G_alone = fused[:, GRADIENT:], alone[:, GRADIENT:]
+    assert np.any(G_alone[~state.is_wall] != 0.0)
+    np.testing.assert_allclose(G_fused, G_alone, rtol=1e-12, atol=1e-12 * np.abs(G_alone).max())
+    np.testing.assert_array_equal(fused[:, :GRADIENT], alone[:, :GRADIENT])  # rho and the fluid volumes
+    assert np.all(fused[state.is_wall, VOLUME] == 0.0)
     leapfrog = {**table, "time": {**table["time"], "integrator": "leapfrog"}}
     assert not make_engine("fast", sph.parse_scene(leapfrog)).flags.diffusion_at_forces
     result = crosscheck(scene, _random_state(scene, 0.3, 0.2, 0.5, seed=7), steps=20)
