@@ -242,10 +242,14 @@ def run_worker(engine: str, dim: int, n: float, steps: int, env: dict, variant: 
 
 
 def measure_remedies(dim: int, n: float, steps: int, env: dict, repeat: int = 1) -> dict:
-    """``remedies_worker`` ``repeat`` times in fresh processes: per variant the median of the runs' step
-    and overhead, and the noise of each (half the range of the runs over their median; for the
-    overhead, in points of the plain step)."""
-    runs = [run_worker("fast", dim, n, steps, env, "remedies") for _ in range(repeat)]
+    """``remedies_worker`` ``repeat`` times in fresh processes, combined by ``combine_remedy_runs``."""
+    return combine_remedy_runs([run_worker("fast", dim, n, steps, env, "remedies") for _ in range(repeat)])
+
+
+def combine_remedy_runs(runs: list[dict]) -> dict:
+    """Per variant the median of the runs' step and overhead, each run's overhead (``overhead_runs``) and
+    the noise of each (half the range of the runs over their median; for the overhead, in points of
+    the plain step)."""
     out = {"particles": runs[0]["particles"], "threads": runs[0]["threads"], "variants": {}}
     for variant in runs[0]["variants"]:
         rows = [r["variants"][variant] for r in runs]
@@ -253,6 +257,7 @@ def measure_remedies(dim: int, n: float, steps: int, env: dict, repeat: int = 1)
         overheads = np.array([row["overhead"] for row in rows])
         middle = sorted(rows, key=lambda row: row["step_s"])[len(rows) // 2]
         out["variants"][variant] = {"step_s": float(np.median(steps_s)), "overhead": float(np.median(overheads)),
+                                    "overhead_runs": [float(o) for o in overheads],
                                     "noise": float((steps_s.max() - steps_s.min()) / (2 * np.median(steps_s))),
                                     "overhead_noise": float((overheads.max() - overheads.min()) / 2),
                                     "breakdown_s": middle["breakdown_s"]}
@@ -465,8 +470,9 @@ def bench(dim: int = 2, sizes: tuple[float, ...] | None = None, threads: int | N
         extra = {k: t - flowing["breakdown_s"].get(k, 0.0) for k, t in r["breakdown_s"].items()}
         where = ", ".join(f"{k} {1e3 * t:+.2f}" for k, t in sorted(extra.items(), key=lambda kv: -abs(kv[1]))[:3])
         results["remedies"]["variants"][name] = r
+        runs = f"; runs {' '.join(f'{100 * o:+.0f}' for o in r['overhead_runs'])} %" if repeat > 1 else ""
         log(f"  {name:22} {1e3 * r['step_s']:.2f} ms per step: {100 * r['overhead']:+.0f} % "
-            f"+- {100 * r['overhead_noise']:.0f} (ms: {where})")
+            f"+- {100 * r['overhead_noise']:.0f}{runs} (ms: {where})")
     results["figures"] = figures(results)
     if baseline is not None:
         results["slower"] = compare(results["figures"], baseline, log, threads=remedies["threads"])
@@ -538,8 +544,10 @@ def write_report(results: dict, out: str | Path) -> Path:
     lines += [f"\nRemedies at N = {rem['particles']:,} (one process, the plain step and every remedy in {ROUNDS} "
               f"alternating batches of steps without rebuilds; against the plain step of "
               f"{1e3 * rem['plain']['step_s']:.2f} ms):\n",
-              "| remedy | ms per step | over the plain step | its noise (points) | step noise |", "|---|---|---|---|---|"]
-    lines += [f"| {name} | {1e3 * r['step_s']:.2f} | {100 * r['overhead']:+.0f} % | {100 * r['overhead_noise']:.0f} | "
+              "| remedy | ms per step | over the plain step | each run's | its noise (points) | step noise |",
+              "|---|---|---|---|---|---|"]
+    lines += [f"| {name} | {1e3 * r['step_s']:.2f} | {100 * r['overhead']:+.0f} % | "
+              f"{' '.join(f'{100 * o:+.0f}' for o in r['overhead_runs'])} % | {100 * r['overhead_noise']:.0f} | "
               f"{100 * r['noise']:.1f} % |" for name, r in rem["variants"].items()]
     if results["fast"]:
         lines += ["\n![scaling](figures/scaling.png)\n"]
