@@ -177,10 +177,15 @@ def worker(engine: str, dim: int, n: float, steps: int, variant: str = "default"
 
 
 PLAIN = "flowing"  # the plain step the remedies are priced against
-ROUNDS = 5         # batches of each variant in one remedies worker
+# Batches of each variant in one remedies worker, and the timed steps of a batch. Short batches in many rounds:
+# this machine's speed changes by up to a factor 2 within seconds, and a batch's ratio to the plain batch beside
+# it only holds while both run at one speed (5 rounds of 10 steps: Antuono's overhead +23 % and +38 % in two runs
+# of the same code; 25 rounds of 2: +25, +26, +25 % in three).
+ROUNDS = 25
+BATCH = 2
 
 
-def remedies_worker(dim: int, n: float, steps: int, rounds: int = ROUNDS) -> dict:
+def remedies_worker(dim: int, n: float, steps: int = BATCH, rounds: int = ROUNDS) -> dict:
     """The plain step and every remedy of REMEDIES in one process, timed in alternating batches: each
     round runs every variant once more (a step to bring its arrays back into the caches, then ``steps``
     timed steps), so that a machine that slows down or speeds up between runs (seen here: a factor 1.8
@@ -464,7 +469,7 @@ def bench(dim: int = 2, sizes: tuple[float, ...] | None = None, threads: int | N
     flowing = remedies["variants"].pop(PLAIN)
     results["remedies"] = {"particles": remedies["particles"], "requested": n_effects, "variants": {},
                            "plain": {k: flowing[k] for k in ("step_s", "noise", "breakdown_s")}}
-    log(f"remedies at N = {remedies['particles']:,} (one process, {ROUNDS} alternating batches of {steps} steps "
+    log(f"remedies at N = {remedies['particles']:,} (one process, {ROUNDS} alternating batches of {BATCH} steps "
         f"without rebuilds; the plain method {1e3 * flowing['step_s']:.2f} ms, noise {100 * flowing['noise']:.1f} %):")
     for name, r in remedies["variants"].items():
         extra = {k: t - flowing["breakdown_s"].get(k, 0.0) for k, t in r["breakdown_s"].items()}
@@ -563,6 +568,6 @@ if __name__ == "__main__":
     if sys.argv[1:2] == ["--worker"]:
         engine, dim, n, steps = sys.argv[2], int(sys.argv[3]), float(sys.argv[4]), int(sys.argv[5])
         if sys.argv[6] == "remedies":
-            print(json.dumps(remedies_worker(dim, n, steps)))
+            print(json.dumps(remedies_worker(dim, n)))
         else:
             print(json.dumps(worker(engine, dim, n, steps, sys.argv[6])))
