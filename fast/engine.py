@@ -170,20 +170,7 @@ class FastEngine:
         passes, params, flags = self.passes, self.params, self.flags
         n, dim = state.x.shape
         g = gravity_ramp(state.t, self.ramp) * self.g
-        if flags.continuity:
-            rho = state.rho.copy()
-        else:
-            rho = np.empty(n)
-            passes.density(state.x, state.m, offsets, neighbours, self.box, params, rho)
-            if summation is not None:
-                np.copyto(summation, rho)
-        p = np.zeros(n)
-        if flags.pressure:
-            passes.pressure(rho, params, p)
-        v = state.v
-        if flags.adami:
-            v = state.v.copy()
-            passes.walls(state.x, state.v, rho, p, state.is_wall, offsets, neighbours, self.box, g, params, v)
+        rho, p, v = self._densities(state, offsets, neighbours, g, summation)
         V, p_over_rho2 = np.empty(n), np.empty(n)
         passes.per_particle(state.m, rho, p, V, p_over_rho2)
         a = np.empty((n, dim))
@@ -206,6 +193,26 @@ class FastEngine:
         if flags.walls:
             powers["walls"] = (wall_power, wall_drift)
         return rho, p, a, drho, powers, fused
+
+    def _densities(self, state: State, offsets, neighbours, g: np.ndarray, summation: np.ndarray | None = None):
+        """Steps 1-2 of ``_rates``: rho (the state's with continuity density), p and the velocities the
+        wall model gives the wall particles (their rho and p too); ``summation`` as in ``_rates``."""
+        passes, params, flags, n = self.passes, self.params, self.flags, state.n
+        if flags.continuity:
+            rho = state.rho.copy()
+        else:
+            rho = np.empty(n)
+            passes.density(state.x, state.m, offsets, neighbours, self.box, params, rho)
+            if summation is not None:
+                np.copyto(summation, rho)
+        p = np.zeros(n)
+        if flags.pressure:
+            passes.pressure(rho, params, p)
+        v = state.v
+        if flags.adami:
+            v = state.v.copy()
+            passes.walls(state.x, state.v, rho, p, state.is_wall, offsets, neighbours, self.box, g, params, v)
+        return rho, p, v
 
     def _density_rate(self, state: State, offsets, neighbours, rho, V, g,
                       fused: Fused = NOT_FUSED) -> tuple[np.ndarray, np.ndarray | None]:
@@ -285,25 +292,46 @@ class FastEngine:
         """Steps 1-3 at the state, returned in the state's own particle order. The state is unchanged:
         the run's own state is evaluated over the list its steps use while it holds (an output then
         builds no list), any other over a new list of a sorted copy."""
-        if self._list_holds(state):
-            work, offsets, neighbours, back = state, self._cache["offsets"], self._cache["neighbours"], slice(None)
-        else:
-            work = state.copy()
-            offsets, neighbours = self._build(work)
-            back = self._back(state, work)
+        work, offsets, neighbours, back = self._listed(state)
         fill = np.empty(state.n)  # sum_j m_j W_ij / rho0, self included: the density pass
         rho, p, a, drho, _, _ = self._rates(work, offsets, neighbours, with_rate=True, summation=fill)
         out = Evaluation(rho=np.empty(state.n), p=np.empty(state.n), a=np.empty_like(state.x),
                          pairs=pairs_within(work.x, offsets, neighbours, self.box, self.support, self.scene.dim,
                                             self.flags.periodic))
         out.rho[back], out.p[back], out.a[back] = rho, p, a
-        if self.flags.continuity:  # the evolved density is not the sum: the density pass of its own
-            self.passes.density(work.x, work.m, offsets, neighbours, self.box, self.params, fill)
-        out.fill = np.empty(state.n)
-        out.fill[back] = fill / self.scene.fluid.rho0
+        out.fill = self._fill(work, offsets, neighbours, fill, back)
         if drho is not None:
             out.drho = np.empty(state.n)
             out.drho[back] = drho
+        return out
+
+    def densities(self, state: State) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """rho, p and fill of ``evaluate`` without its forces pass and pair count: what an output's
+        diagnostics read (the same passes, so the same numbers)."""
+        work, offsets, neighbours, back = self._listed(state)
+        fill = np.empty(state.n)
+        rho, p, _ = self._densities(work, offsets, neighbours, gravity_ramp(work.t, self.ramp) * self.g, fill)
+        out_rho, out_p = np.empty(state.n), np.empty(state.n)
+        out_rho[back], out_p[back] = rho, p
+        return out_rho, out_p, self._fill(work, offsets, neighbours, fill, back)
+
+    def _listed(self, state: State):
+        """The state to evaluate over a list, the list, and where its particles sit in ``state``: the
+        state itself over its cached list while that holds, else a sorted copy over a new list."""
+        if self._list_holds(state):
+            return state, self._cache["offsets"], self._cache["neighbours"], slice(None)
+        work = state.copy()
+        offsets, neighbours = self._build(work)
+        return work, offsets, neighbours, self._back(state, work)
+
+    def _fill(self, work: State, offsets, neighbours, summation: np.ndarray, back) -> np.ndarray:
+        """The kernel completeness S_i = sum_j m_j W_ij / rho0 in ``state``'s order: the density pass's sum
+        (``summation``), or with continuity density a density pass of its own (the evolved density is
+        not the sum)."""
+        if self.flags.continuity:
+            self.passes.density(work.x, work.m, offsets, neighbours, self.box, self.params, summation)
+        out = np.empty(work.n)
+        out[back] = summation / self.scene.fluid.rho0
         return out
 
     def shift(self, state: State, dt: float) -> np.ndarray:
@@ -362,8 +390,8 @@ class FastEngine:
         """Velocity, density and pressure at ``points`` from the fluid particles (cell list)."""
         work = state.copy()
         cells, start, grid = self._sort(work, self.support)
-        rho, p, _, _, _, _ = self._rates(work, *build_list(work.x, cells, start, grid, self.support, state.dim,
-                                                  self.flags.periodic))
+        offsets, neighbours = build_list(work.x, cells, start, grid, self.support, state.dim, self.flags.periodic)
+        rho, p, _ = self._densities(work, offsets, neighbours, gravity_ramp(work.t, self.ramp) * self.g)
         dim = state.dim
         V = np.where(work.is_wall, 0.0, work.m / rho)
         values = np.ascontiguousarray(np.column_stack([work.v, rho, p]))

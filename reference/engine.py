@@ -250,6 +250,14 @@ class ReferenceEngine:
                         fill=summation_density(pairs, state.m) / self.scene.fluid.rho0)
         return ev, pairs, fields
 
+    def densities(self, state: State) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """rho, p and fill of ``evaluate`` without the forces: what an output's diagnostics read."""
+        self.check_size(state.n)
+        pairs = self.find_pairs(state)
+        rho, p = self.density_and_pressure(pairs, state)
+        rho, p, _ = self.walls(pairs, state, rho, p)
+        return rho, p, summation_density(pairs, state.m) / self.scene.fluid.rho0
+
     def fields(self, pairs: Pairs, state: State, rho: np.ndarray, p: np.ndarray, v: np.ndarray) -> Fields:
         """The inputs of step 3, with the correction matrices L_i where the scene corrects the kernel."""
         f = Fields(state.m, rho, p, v, state.t)
@@ -344,8 +352,8 @@ class ReferenceEngine:
 
     def interpolate(self, state: State, points: np.ndarray, shepard: bool = True) -> dict[str, np.ndarray]:
         """Lecture step 6: velocity, density and pressure at ``points`` from the fluid particles."""
-        ev = self.evaluate(state)
+        rho, p, _ = self.densities(state)
         fluid = state.fluid
-        fields = {"velocity": state.v[fluid], "density": ev.rho[fluid], "pressure": ev.p[fluid]}
-        return interpolate(points, state.x[fluid], state.m[fluid] / ev.rho[fluid], fields,
+        fields = {"velocity": state.v[fluid], "density": rho[fluid], "pressure": p[fluid]}
+        return interpolate(points, state.x[fluid], state.m[fluid] / rho[fluid], fields,
                            self.kernel, self.box, shepard)

@@ -435,6 +435,32 @@ def test_tait_density_step_is_exact_to_round_off(u: float, gamma: float) -> None
     assert abs(got - exact) <= 2e-15 * abs(exact) + 1e-300
 
 
+@pytest.mark.parametrize("engine", ["fast", "reference"])
+@pytest.mark.parametrize("density", ["summation", "continuity"])
+def test_densities_are_evaluates_fields_without_the_forces(engine: str, density: str) -> None:
+    """An output's diagnostics take rho, p and fill from ``densities``, which runs evaluate's passes
+    but not its forces pass: the same numbers to the last bit, over the run's own list and over a
+    new one, Adami walls and gravity included; the state is left as it was."""
+    from sph.driver.run import time_step
+
+    table = _table(2, "wendland_c2", "monaghan", False, "artificial", "adami", True)
+    table["discretisation"]["density"] = density
+    scene = sph.parse_scene(table)
+    state = _random_state(scene, 0.2, 0.1, 0.3, seed=5)
+    eng = make_engine(engine, scene)
+    for _ in range(3):
+        eng.step(state, time_step(scene, state))
+    before = state.copy()
+    for evaluator in (eng, make_engine(engine, scene)):  # the run's own list, then a new one
+        ev = evaluator.evaluate(state)
+        rho, p, fill = evaluator.densities(state)
+        np.testing.assert_array_equal(rho, ev.rho)
+        np.testing.assert_array_equal(p, ev.p)
+        np.testing.assert_array_equal(fill, ev.fill)
+    assert np.any(p[state.is_wall] != 0.0) and np.any(fill < 0.9)  # the walls' model and a surface are in it
+    assert all(np.array_equal(a, b) for a, b in zip(state.arrays().values(), before.arrays().values()))
+
+
 @pytest.mark.parametrize("name", ["dam_break_2d", "taylor_green_2d"])
 def test_evaluate_over_the_runs_own_list_equals_a_fresh_one(name: str) -> None:
     """The run's outputs evaluate its state over the list its steps use (no list build); the result

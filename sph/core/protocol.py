@@ -52,6 +52,9 @@ class Engine(Protocol):
     def evaluate(self, state: State) -> Evaluation:
         """Steps 1-3 at the state, in its own particle order; the state is not changed."""
 
+    def densities(self, state: State) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Evaluation.rho, .p and .fill at the state without the forces (an output's diagnostics)."""
+
     def step(self, state: State, dt: float) -> None:
         """Steps 1-5: advance the state by dt (an engine may reorder the particles; ids follow)."""
 

@@ -224,14 +224,14 @@ class Run:
     def record(self) -> None:
         """Diagnostics (and a snapshot) at the current state."""
         scene, state = self.scene, self.state
-        ev = self.eng.evaluate(state)
-        rec = diagnostics(scene, state, ev.rho, ev.p, ev.fill)
+        rho, p, fill = self.eng.densities(state)  # not the forces: no diagnostic reads them
+        rec = diagnostics(scene, state, rho, p, fill)
         rec.update(energy_budget(rec, self.records[0] if self.records else rec, self.eng.book.work))
-        hydro = hydrostatic_check(scene, state, ev.p) if scene.output.hydrostatic_check else None
+        hydro = hydrostatic_check(scene, state, p) if scene.output.hydrostatic_check else None
         if hydro is not None:
             rec.update({f"hydrostatic_{k}": v for k, v in hydro.items()})
         self.records.append(rec)
-        snap = snapshot(state, ev)
+        snap = snapshot(state, rho, p)
         if self.keep_snapshots:
             self.snapshots.append(snap)
         else:  # only the latest (for the report's pictures)
@@ -420,12 +420,12 @@ def land_on(dt: float, gap: float) -> float:
     return gap / math.ceil(gap / dt - 1e-9)
 
 
-def snapshot(state: State, ev) -> Snapshot:
-    """The state and its evaluation as a Snapshot, ordered by particle id."""
+def snapshot(state: State, rho: np.ndarray, p: np.ndarray) -> Snapshot:
+    """The state with its density and pressure as a Snapshot, ordered by particle id."""
     order = np.argsort(state.id, kind="stable")  # take() makes the copies (row masks and indexing cost more)
     return Snapshot(t=state.t, step=state.step, id=state.id.take(order), x=state.x.take(order, axis=0),
-                    v=state.v.take(order, axis=0), m=state.m.take(order), rho=ev.rho.take(order),
-                    p=ev.p.take(order), is_wall=state.is_wall.take(order))
+                    v=state.v.take(order, axis=0), m=state.m.take(order), rho=rho.take(order),
+                    p=p.take(order), is_wall=state.is_wall.take(order))
 
 
 def settled_average(records: list[dict], t_end: float) -> dict[str, float]:
