@@ -160,6 +160,10 @@ class FastEngine:
                        "offsets": offsets, "neighbours": neighbours}
 
     # -- steps 1-3 ------------------------------------------------------------------------------
+    def _gravity(self, t: float) -> np.ndarray:
+        """g at time t, as the gravity ramp of the damped start holds it back (the passes' (3,) g)."""
+        return gravity_ramp(t, self.ramp) * self.g
+
     def _rates(self, state: State, offsets, neighbours, with_rate: bool = False, summation: np.ndarray | None = None):
         """rho, p, a, (with_rate and continuity density) d rho/dt, the (power, drift) sums of the shares of
         a that the energy budget books (the viscosity's, the walls', by name; the forces pass sums them) and
@@ -169,7 +173,7 @@ class FastEngine:
         model sets the walls' own."""
         passes, params, flags = self.passes, self.params, self.flags
         n, dim = state.x.shape
-        g = gravity_ramp(state.t, self.ramp) * self.g
+        g = self._gravity(state.t)
         rho, p, v = self._densities(state, offsets, neighbours, g, summation)
         V, p_over_rho2 = np.empty(n), np.empty(n)
         passes.per_particle(state.m, rho, p, V, p_over_rho2)
@@ -281,7 +285,7 @@ class FastEngine:
         taken = fused.rows is not None or fused.diffusion is not None
         V = state.m / state.rho if self.flags.diffusion and not taken else self._none[0]
         drho, D = self._density_rate(state, offsets, neighbours, state.rho, V,
-                                     gravity_ramp(state.t, self.ramp) * self.g, fused)
+                                     self._gravity(state.t), fused)
         if D is not None:
             p = np.empty(state.n)
             self.passes.pressure(state.rho, self.params, p)
@@ -310,7 +314,7 @@ class FastEngine:
         diagnostics read (the same passes, so the same numbers)."""
         work, offsets, neighbours, back = self._listed(state)
         fill = np.empty(state.n)
-        rho, p, _ = self._densities(work, offsets, neighbours, gravity_ramp(work.t, self.ramp) * self.g, fill)
+        rho, p, _ = self._densities(work, offsets, neighbours, self._gravity(work.t), fill)
         out_rho, out_p = np.empty(state.n), np.empty(state.n)
         out_rho[back], out_p[back] = rho, p
         return out_rho, out_p, self._fill(work, offsets, neighbours, fill, back)
@@ -391,7 +395,7 @@ class FastEngine:
         work = state.copy()
         cells, start, grid = self._sort(work, self.support)
         offsets, neighbours = build_list(work.x, cells, start, grid, self.support, state.dim, self.flags.periodic)
-        rho, p, _ = self._densities(work, offsets, neighbours, gravity_ramp(work.t, self.ramp) * self.g)
+        rho, p, _ = self._densities(work, offsets, neighbours, self._gravity(work.t))
         dim = state.dim
         V = np.where(work.is_wall, 0.0, work.m / rho)
         values = np.ascontiguousarray(np.column_stack([work.v, rho, p]))

@@ -237,26 +237,28 @@ class ReferenceEngine:
 
     def _evaluate(self, state: State) -> tuple[Evaluation, Pairs, Fields]:
         """``evaluate``, with the pairs and the fields it used (for the energy budget's wall term)."""
-        self.check_size(state.n)
-        pairs = self.find_pairs(state)
-        rho, p = self.density_and_pressure(pairs, state)
-        rho, p, v = self.walls(pairs, state, rho, p)
+        pairs, rho, p, v, fill = self._steps_1_2(state)
         fields = self.fields(pairs, state, rho, p, v)
         terms = self.accelerations(pairs, fields)
         a = sum(terms.values()) if terms else np.zeros_like(state.x)
         a = np.where(state.is_wall[:, None], 0.0, a)  # walls do not move
         ev = Evaluation(rho=rho, p=p, a=a, terms=terms, pairs=len(pairs),
-                        drho=self.pair_density_rate(pairs, state, rho),
-                        fill=summation_density(pairs, state.m) / self.scene.fluid.rho0)
+                        drho=self.pair_density_rate(pairs, state, rho), fill=fill)
         return ev, pairs, fields
 
     def densities(self, state: State) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """rho, p and fill of ``evaluate`` without the forces: what an output's diagnostics read."""
+        _, rho, p, _, fill = self._steps_1_2(state)
+        return rho, p, fill
+
+    def _steps_1_2(self, state: State):
+        """The pairs, steps 1-2 with the wall model's (rho, p, v) and the kernel completeness
+        S_i = sum_j m_j W_ij / rho0: what ``evaluate`` and ``densities`` share."""
         self.check_size(state.n)
         pairs = self.find_pairs(state)
         rho, p = self.density_and_pressure(pairs, state)
-        rho, p, _ = self.walls(pairs, state, rho, p)
-        return rho, p, summation_density(pairs, state.m) / self.scene.fluid.rho0
+        rho, p, v = self.walls(pairs, state, rho, p)
+        return pairs, rho, p, v, summation_density(pairs, state.m) / self.scene.fluid.rho0
 
     def fields(self, pairs: Pairs, state: State, rho: np.ndarray, p: np.ndarray, v: np.ndarray) -> Fields:
         """The inputs of step 3, with the correction matrices L_i where the scene corrects the kernel."""

@@ -103,13 +103,16 @@ def test_bad_options_are_refused_in_one_line_before_any_run(tmp_path, case):
     assert not any(tmp_path.glob("*bench*"))
 
 
+def _remedy_run(plain: float, remedy: float, overhead: float) -> dict:
+    """One remedies worker's output with the plain step and one remedy (steps in s)."""
+    return {"particles": 1000, "threads": 2, "variants": {
+        B.PLAIN: {"step_s": plain, "overhead": 0.0, "breakdown_s": {"forces": plain}},
+        "continuity": {"step_s": remedy, "overhead": overhead, "breakdown_s": {"forces": remedy}}}}
+
+
 def test_the_remedies_of_several_runs_keep_each_runs_overhead_beside_the_median():
     # three processes' overheads of one remedy: the median, each run's figure and half their range
-    def run(plain, remedy, overhead):
-        return {"particles": 1000, "threads": 2, "variants": {
-            B.PLAIN: {"step_s": plain, "overhead": 0.0, "breakdown_s": {"forces": plain}},
-            "continuity": {"step_s": remedy, "overhead": overhead, "breakdown_s": {"forces": remedy}}}}
-    out = B.combine_remedy_runs([run(1.0, 1.2, 0.20), run(2.0, 2.7, 0.35), run(1.5, 1.9, 0.26)])
+    out = B.combine_remedy_runs([_remedy_run(1.0, 1.2, 0.20), _remedy_run(2.0, 2.7, 0.35), _remedy_run(1.5, 1.9, 0.26)])
     row = out["variants"]["continuity"]
     assert row["overhead"] == 0.26 and row["overhead_runs"] == [0.20, 0.35, 0.26]
     assert math.isclose(row["overhead_noise"], 0.075)
@@ -118,11 +121,7 @@ def test_the_remedies_of_several_runs_keep_each_runs_overhead_beside_the_median(
 
 
 def test_the_remedies_report_gives_each_runs_overhead(tmp_path):
-    def run(plain, remedy, overhead):
-        return {"particles": 1000, "threads": 2, "variants": {
-            B.PLAIN: {"step_s": plain, "overhead": 0.0, "breakdown_s": {"forces": plain}},
-            "continuity": {"step_s": remedy, "overhead": overhead, "breakdown_s": {"forces": remedy}}}}
-    remedies = B.combine_remedy_runs([run(1e-3, 1.2e-3, 0.20), run(1e-3, 1.3e-3, 0.32)])
+    remedies = B.combine_remedy_runs([_remedy_run(1e-3, 1.2e-3, 0.20), _remedy_run(1e-3, 1.3e-3, 0.32)])
     plain = remedies["variants"].pop(B.PLAIN)
     results = {"dim": 2, "repeat": 2, "fast": [], "reference": [], "rebuild_interval_steps": 16.0,
                "remedies": {"particles": 1000, "requested": 1000, "plain": plain, "variants": remedies["variants"]}}
