@@ -32,12 +32,18 @@ def _exit_at_once(signum: int, frame: object) -> None:
     os._exit(_interrupted())
 
 
+# Set when this module is imported, not when main() is called: the console script that pip writes
+# imports main and then runs a regular expression over sys.argv[0] before calling it, and a Ctrl-C in
+# that moment raised a KeyboardInterrupt in the wrapper, with a traceback (a hostile test met it).
+_PYTHON_HANDLER = signal.signal(signal.SIGINT, _exit_at_once)
+
+
 def main(argv: list[str] | None = None) -> int:
-    previous = signal.signal(signal.SIGINT, _exit_at_once)
+    signal.signal(signal.SIGINT, _exit_at_once)  # again, for a second call in one process
     try:
         from sph.cli import main as cli_main  # the heavy imports, under the handler above
     finally:
-        signal.signal(signal.SIGINT, previous if previous is not None else signal.SIG_DFL)
+        signal.signal(signal.SIGINT, _PYTHON_HANDLER if _PYTHON_HANDLER is not None else signal.SIG_DFL)
     try:
         return cli_main(argv)
     except KeyboardInterrupt:
