@@ -39,14 +39,3 @@ def fluid_work(m, is_wall, dr, g):
         weight = 0.0 if is_wall[i] else m[i]
         total += weight * s
     return total
-
-
-@loop
-def diffusion_power(m, rho, p, D, is_wall):
-    """sum_i m_i (p_i / rho_i^2) D_i over the fluid particles: the density diffusion's power, the work
-    rate of D_i on the internal energy (sph/core/budget.py), without the masked temporaries."""
-    total = 0.0
-    for i in prange(len(m)):
-        weight = 0.0 if is_wall[i] else m[i] * p[i] / (rho[i] * rho[i])
-        total += weight * D[i]
-    return total

@@ -1,6 +1,7 @@
 """Continuity density for the fast engine: d rho_i/dt from the continuity equation, with the
-scene's density diffusion (delta-SPH), as one gather loop over the neighbour list (docs/physics.md,
-remedies). Compiled only for scenes with ``discretisation.density = "continuity"``."""
+scene's density diffusion (delta-SPH), as one loop over the neighbour list's pairs, each taken once
+like the density pass's (docs/physics.md, remedies; fast/density.py). Compiled only for scenes with
+``discretisation.density = "continuity"``."""
 
 from __future__ import annotations
 
@@ -11,11 +12,12 @@ import numba
 from numba import prange
 
 from sph.fast.correction import RHO, VOLUME, row_gradient
-from sph.fast.eos import tait_density_step
+from sph.fast.eos import tait_density_step, tait_pressure
 from sph.fast.flags import ANTUONO, FASTMATH, MOLTENI, Flags
 from sph.fast.geometry import components, separation
 from sph.fast.jit import loop
 from sph.fast.kernels import shape
+from sph.fast.neighbours import pair_symmetric
 
 
 @numba.njit(cache=True, inline="always")
@@ -62,56 +64,97 @@ def compile_continuity(flags: Flags) -> Callable:
     """The continuity pass for one set of flags."""
     KERNEL, DIM = flags.kernel, flags.dim
     PX, PY, PZ = flags.periodic
-    DIFFUSION, ADAMI = flags.diffusion, flags.adami
+    DIFFUSION, ADAMI, CLAMP = flags.diffusion, flags.adami, flags.clamp
     GIVEN = flags.term_at_forces  # D_i taken by the forces pass
+    SUMS_D = DIFFUSION != 0 and not GIVEN  # this pass sums the diffusion
+    SYMMETRIC = pair_symmetric(flags.periodic)
+    COLOURS = 2 if SYMMETRIC else 1  # chunks of one colour run in parallel (fast/density.py)
 
     @loop(fastmath=FASTMATH)
-    def continuity(x, v, m, rho, V, is_wall, offsets, neighbours, box, g, params, rows, drho, D):
+    def continuity(x, v, m, rho, V, is_wall, offsets, upper, neighbours, chunks, box, g, params, rows, drho, D):
         """d rho_i/dt = sum_j m_j v_ij . gradW_ij + delta h c0 sum_{j fluid} psi_ij . gradW_ij V_j for
         every particle (walls at rest; the diffusion between fluid particles only); 0 for Adami
         walls, whose density the wall model sets. With diffusion ``D`` gets its term D_i alone, or
         holds it where the forces pass took it at these positions and densities (GIVEN: the Euler
         schemes, Molteni's and Fourtakas's terms, which do not depend on the velocities); Antuono's
         reads the renormalised density gradients, with rho_j and V_j, from Antuono's ``rows``
-        (fast/correction.py; density_gradient, or the forces pass), where a wall's V_j = 0 leaves it out."""
+        (fast/correction.py; density_gradient, or the forces pass), where a wall's V_j = 0 leaves it out.
+
+        Returns the energy budget's diffusion power sum_i m_i (p_i / rho_i^2) D_i over the fluid, p_i
+        from rho_i by the scene's EOS (0 without diffusion; sph/core/budget.py).
+
+        Pair-symmetric like the density pass (fast/density.py): a pair is taken once, by its lower
+        particle, in chunks of one colour at a time. v_ji . gradW_ji = v_ij . gradW_ij, so j's rate
+        term is i's with m_i; Antuono's difference changes sign from j's side (rows[:, RHO] is rho);
+        Molteni's and Fourtakas's are taken again from j's side (Fourtakas's hydrostatic part is not
+        odd in x_ij to the last bit)."""
         h, norm, support2 = params.h, params.norm, params.support2
         grad_norm = norm / (h * h)  # W'/r = C_d / h^(d+2) * (w'/q)
         scale = DIFFUSION_SCALE * params.delta * h * params.c0
         rho0, k, inv_gamma = params.rho0, params.k, 1.0 / params.gamma
+        gamma, background = params.gamma, params.background
+        for i in prange(len(m)):  # the sums, added to from both sides of a pair
+            drho[i] = 0.0
+            if SUMS_D:
+                D[i] = 0.0
+        n_chunks = len(chunks) - 1
+        for colour in range(COLOURS):
+            for c in prange((n_chunks - colour + COLOURS - 1) // COLOURS):
+                chunk = COLOURS * c + colour
+                for i in range(chunks[chunk], chunks[chunk + 1]):
+                    rate = 0.0
+                    diffusion = 0.0
+                    m_i = m[i]
+                    rho_i = rho[i]
+                    v_i = components(v, i, DIM)
+                    fluid_i = not is_wall[i]
+                    G_i = row_gradient(rows, i, DIM) if DIFFUSION == ANTUONO else (0.0, 0.0, 0.0)
+                    V_fluid_i = rows[i, VOLUME] if DIFFUSION == ANTUONO else 0.0
+                    for t in range(upper[i] if SYMMETRIC else offsets[i], offsets[i + 1]):
+                        j = neighbours[t]
+                        d0, d1, d2, r2 = separation(x, i, j, box, DIM, PX, PY, PZ)
+                        if r2 >= support2:
+                            continue
+                        dW_r = shape(math.sqrt(r2) / h, KERNEL, DIM)[1] * grad_norm
+                        v_j = components(v, j, DIM)
+                        v_dot_x = (v_i[0] - v_j[0]) * d0 + (v_i[1] - v_j[1]) * d1 + (v_i[2] - v_j[2]) * d2
+                        rate += continuity_rate(m[j], v_dot_x, dW_r)
+                        if SYMMETRIC:
+                            drho[j] += continuity_rate(m_i, v_dot_x, dW_r)
+                        if SUMS_D and DIFFUSION == ANTUONO and fluid_i:  # a wall i: V_i = 0, no sum of its own
+                            G_j = row_gradient(rows, j, DIM)
+                            difference = difference_antuono(rho_i, rows[j, RHO], (G_i[0] + G_j[0]) * d0
+                                                            + (G_i[1] + G_j[1]) * d1 + (G_i[2] + G_j[2]) * d2)
+                            flux = difference * dW_r
+                            diffusion += flux * rows[j, VOLUME]
+                            if SYMMETRIC:  # a wall j's sum is dropped below
+                                D[j] -= flux * V_fluid_i
+                        elif SUMS_D and fluid_i and not is_wall[j]:
+                            difference = difference_velocity_free(DIFFUSION, rho_i, rho[j], d0, d1, d2, g, rho0, k,
+                                                                  inv_gamma)
+                            diffusion += difference * (dW_r * V[j])
+                            if SYMMETRIC:
+                                D[j] += difference_velocity_free(DIFFUSION, rho[j], rho_i, -d0, -d1, -d2, g, rho0, k,
+                                                                 inv_gamma) * (dW_r * V[i])
+                    drho[i] += rate
+                    if SUMS_D and fluid_i:
+                        D[i] += diffusion
+        power = 0.0  # a prange reduction
         for i in prange(len(m)):
+            if SUMS_D and is_wall[i]:  # the diffusion is between fluid particles
+                D[i] = 0.0
             if ADAMI and is_wall[i]:
                 drho[i] = 0.0
-                if DIFFUSION != 0 and not GIVEN:
-                    D[i] = 0.0
-                continue
-            rate = 0.0
-            diffusion = 0.0
-            v_i = components(v, i, DIM)
-            diffuses = DIFFUSION != 0 and not GIVEN and not is_wall[i]  # between fluid particles
-            G_i = row_gradient(rows, i, DIM) if DIFFUSION == ANTUONO else (0.0, 0.0, 0.0)
-            for t in range(offsets[i], offsets[i + 1]):
-                j = neighbours[t]
-                d0, d1, d2, r2 = separation(x, i, j, box, DIM, PX, PY, PZ)
-                if r2 >= support2:
-                    continue
-                dW_r = shape(math.sqrt(r2) / h, KERNEL, DIM)[1] * grad_norm
-                v_j = components(v, j, DIM)
-                v_dot_x = (v_i[0] - v_j[0]) * d0 + (v_i[1] - v_j[1]) * d1 + (v_i[2] - v_j[2]) * d2
-                rate += continuity_rate(m[j], v_dot_x, dW_r)
-                if diffuses and DIFFUSION == ANTUONO:  # a wall j: V_j = 0 in its row
-                    G_j = row_gradient(rows, j, DIM)
-                    difference = difference_antuono(rho[i], rows[j, RHO], (G_i[0] + G_j[0]) * d0
-                                                    + (G_i[1] + G_j[1]) * d1 + (G_i[2] + G_j[2]) * d2)
-                    diffusion += difference * (dW_r * rows[j, VOLUME])
-                elif diffuses and not is_wall[j]:
-                    difference = difference_velocity_free(DIFFUSION, rho[i], rho[j], d0, d1, d2, g, rho0, k, inv_gamma)
-                    diffusion += difference * (dW_r * V[j])
-            if GIVEN:
-                drho[i] = rate + D[i]
-            elif DIFFUSION != 0:
-                D[i] = scale * diffusion
-                drho[i] = rate + D[i]
-            else:
-                drho[i] = rate
+            elif SUMS_D:
+                D[i] = scale * D[i]
+                drho[i] += D[i]
+            elif GIVEN:
+                drho[i] += D[i]
+            if DIFFUSION != 0:  # D_i = 0 for a wall
+                p_i = tait_pressure(rho[i], rho0, k, gamma, background)
+                if CLAMP and p_i < 0.0:
+                    p_i = 0.0
+                power += m[i] * p_i / (rho[i] * rho[i]) * D[i]
+        return power
 
     return continuity

@@ -18,14 +18,14 @@ from sph.core.budget import WorkBook, scene_work_terms
 from sph.core.protocol import Evaluation
 from sph.core.scene import Scene
 from sph.core.state import State, ball_count, state_bytes
-from sph.fast.budget import diffusion_power, fluid_work, power_sums
+from sph.fast.budget import fluid_work, power_sums
 from sph.fast.cells import cell_of, counting_sort, make_grid
 from sph.fast.correction import row_width
 from sph.fast.flags import ANTUONO, flags_for, params_for
 from sph.fast.forces import gravity_ramp, velocity_damping_rate
 from sph.fast.integrate import INTEGRATORS, drift
 from sph.fast.jit import loop
-from sph.fast.neighbours import build_list, max_displacement2, pairs_within
+from sph.fast.neighbours import NeighbourList, build_list, max_displacement2, pairs_within
 from sph.fast.passes import compile_passes
 from sph.fast.shifting import SUMS
 
@@ -100,10 +100,11 @@ class FastEngine:
 
     def memory_bytes(self, n: int) -> int:
         """The state, the neighbour list (4 bytes an entry within support + skin, counted and then
-        filled), its offsets, counts, cells and the positions it was built at."""
+        filled), its offsets, upper starts, counts (and those below), highest neighbours, cells and the
+        positions it was built at."""
         d = self.scene.dim
         entries = n * ball_count(d, self.support + self.skin, self.scene.discretisation.dx)
-        return int(state_bytes(n, d) + 4 * entries + n * 8 * (3 + d))
+        return int(state_bytes(n, d) + 4 * entries + n * 8 * (6 + d))
 
     # -- cells and neighbour lists -------------------------------------------------------------
     def _sort(self, state: State, reach: float):
@@ -117,7 +118,7 @@ class FastEngine:
         state.permuted(order, _permute)
         return cells[order], start, grid
 
-    def _build(self, state: State) -> tuple[np.ndarray, np.ndarray]:
+    def _build(self, state: State) -> NeighbourList:
         """Sort the state and list every pair within support + skin."""
         reach = self.support + self.skin
         cells, start, grid = self._sort(state, reach)
@@ -130,15 +131,14 @@ class FastEngine:
         return (cache is not None and cache["n"] == state.n and np.array_equal(cache["id"], state.id)
                 and max_displacement2(state.x, cache["x"], self.box) < (0.5 * self.skin) ** 2)
 
-    def _neighbours(self, state: State) -> tuple[np.ndarray, np.ndarray]:
+    def _neighbours(self, state: State) -> NeighbourList:
         """The cached list if it still holds for this state, else a new one (which re-sorts the state)."""
         if self._list_holds(state):
-            return self._cache["offsets"], self._cache["neighbours"]
-        offsets, neighbours = self._build(state)
-        self._cache = {"n": state.n, "id": state.id.copy(), "x": state.x.copy(),
-                       "offsets": offsets, "neighbours": neighbours}
+            return self._cache["list"]
+        lst = self._build(state)
+        self._cache = {"n": state.n, "id": state.id.copy(), "x": state.x.copy(), "list": lst}
         self.rebuilds += 1
-        return offsets, neighbours
+        return lst
 
     def checkpoint_data(self) -> dict[str, np.ndarray]:
         """The positions the current neighbour list was built at (the list follows from them)."""
@@ -153,18 +153,18 @@ class FastEngine:
             self._cache = None
             return
         work = replace(state.copy(), x=data["list_x"].copy(), a=None)
-        offsets, neighbours = self._build(work)
+        lst = self._build(work)
         if not np.array_equal(work.id, state.id):
             raise ValueError("checkpoint: the neighbour list does not match the particle order")
-        self._cache = {"n": state.n, "id": state.id.copy(), "x": data["list_x"].copy(),
-                       "offsets": offsets, "neighbours": neighbours}
+        self._cache = {"n": state.n, "id": state.id.copy(), "x": data["list_x"].copy(), "list": lst}
 
     # -- steps 1-3 ------------------------------------------------------------------------------
     def _gravity(self, t: float) -> np.ndarray:
         """g at time t, as the gravity ramp of the damped start holds it back (the passes' (3,) g)."""
         return gravity_ramp(t, self.ramp) * self.g
 
-    def _rates(self, state: State, offsets, neighbours, with_rate: bool = False, summation: np.ndarray | None = None):
+    def _rates(self, state: State, lst: NeighbourList, with_rate: bool = False,
+               summation: np.ndarray | None = None):
         """rho, p, a, (with_rate and continuity density) d rho/dt, the (power, drift) sums of the shares of
         a that the energy budget books (the viscosity's, the walls', by name; the forces pass sums them) and
         what the forces pass also took (``Fused``: the particle shift's sums, the density diffusion's part),
@@ -174,7 +174,8 @@ class FastEngine:
         passes, params, flags = self.passes, self.params, self.flags
         n, dim = state.x.shape
         g = self._gravity(state.t)
-        rho, p, v = self._densities(state, offsets, neighbours, g, summation)
+        rho, p, v = self._densities(state, lst, g, summation)
+        offsets, neighbours = lst.offsets, lst.neighbours
         V, p_over_rho2 = np.empty(n), np.empty(n)
         passes.per_particle(state.m, rho, p, V, p_over_rho2)
         a = np.empty((n, dim))
@@ -189,7 +190,7 @@ class FastEngine:
                       rows if rows is not None else self._none,
                       diffusion if diffusion is not None else self._none[0])
         fused = Fused(shift_sums if flags.shifting else None, rows, diffusion)
-        drho = (self._density_rate(state, offsets, neighbours, rho, V, g, fused)[0]
+        drho = (self._density_rate(state, lst, rho, V, g, fused)[0]
                 if with_rate and flags.continuity else None)
         powers = {}  # the energy budget's (power, drift) of the viscosity's and the walls' shares of a
         if flags.viscosity:
@@ -198,7 +199,7 @@ class FastEngine:
             powers["walls"] = (wall_power, wall_drift)
         return rho, p, a, drho, powers, fused
 
-    def _densities(self, state: State, offsets, neighbours, g: np.ndarray, summation: np.ndarray | None = None):
+    def _densities(self, state: State, lst: NeighbourList, g: np.ndarray, summation: np.ndarray | None = None):
         """Steps 1-2 of ``_rates``: rho (the state's with continuity density), p and the velocities the
         wall model gives the wall particles (their rho and p too); ``summation`` as in ``_rates``."""
         passes, params, flags, n = self.passes, self.params, self.flags, state.n
@@ -206,7 +207,7 @@ class FastEngine:
             rho = state.rho.copy()
         else:
             rho = np.empty(n)
-            passes.density(state.x, state.m, offsets, neighbours, self.box, params, rho)
+            self._density(state, lst, rho)
             if summation is not None:
                 np.copyto(summation, rho)
         p = np.zeros(n)
@@ -215,15 +216,21 @@ class FastEngine:
         v = state.v
         if flags.adami:
             v = state.v.copy()
-            passes.walls(state.x, state.v, rho, p, state.is_wall, offsets, neighbours, self.box, g, params, v)
+            passes.walls(state.x, state.v, rho, p, state.is_wall, lst.offsets, lst.neighbours, self.box, g, params, v)
         return rho, p, v
 
-    def _density_rate(self, state: State, offsets, neighbours, rho, V, g,
-                      fused: Fused = NOT_FUSED) -> tuple[np.ndarray, np.ndarray | None]:
-        """d rho/dt and, with density diffusion, its diffusion term D alone. What the forces pass took
+    def _density(self, state: State, lst: NeighbourList, rho: np.ndarray) -> None:
+        """Lecture step 1 into ``rho``: the density pass over the list (fast/density.py)."""
+        self.passes.density(state.x, state.m, lst.offsets, lst.upper, lst.neighbours, lst.chunks, self.box,
+                            self.params, rho)
+
+    def _density_rate(self, state: State, lst: NeighbourList, rho, V, g,
+                      fused: Fused = NOT_FUSED) -> tuple[np.ndarray, np.ndarray | None, float]:
+        """d rho/dt and, with density diffusion, its diffusion term D alone and D's power (the energy
+        budget's sum_i m_i (p_i / rho_i^2) D_i, which the continuity pass sums). What the forces pass took
         at these positions and densities (``fused``: Antuono's rows, or D itself) is used; else the
         continuity pass takes D, and Antuono's rows come from the gradient's own pass."""
-        flags = self.flags
+        flags, offsets, neighbours = self.flags, lst.offsets, lst.neighbours
         if flags.diffusion_at_forces and fused.rows is None and fused.diffusion is None:
             raise RuntimeError("fast engine: the density rate needs the density diffusion's part that the forces "
                                "pass at these positions takes, and none was taken over this list")
@@ -236,16 +243,16 @@ class FastEngine:
             rows = np.empty((state.n, row_width(state.dim)))
             self.passes.density_gradient(state.x, V, rho, state.is_wall, offsets, neighbours, self.box, self.params,
                                          rows)
-        self.passes.continuity(state.x, state.v, state.m, rho, V, state.is_wall, offsets, neighbours, self.box,
-                               g, self.params, rows, drho, D)
-        return drho, (D if self.flags.diffusion else None)
+        power = self.passes.continuity(state.x, state.v, state.m, rho, V, state.is_wall, offsets, lst.upper,
+                                       neighbours, lst.chunks, self.box, g, self.params, rows, drho, D)
+        return drho, (D if self.flags.diffusion else None), power
 
     def acceleration(self, state: State) -> np.ndarray:
         """Steps 1-3; may sort the state into cell order first (the caller re-reads its arrays). The
         energy budget is given the shares of the viscosity and of the damped start. With shifting the
         shift's sums at these positions are kept for ``step`` (the step's last evaluation gives them),
         with diffusion_at_forces the diffusion's part for the ``density_rate`` that follows at these positions."""
-        rho, _, a, _, powers, self._fused = self._rates(state, *self._neighbours(state))
+        rho, _, a, _, powers, self._fused = self._rates(state, self._neighbours(state))
         self._fused_list = self.rebuilds
         self.last_rho = rho  # for the run driver's watchdog
         self.book.forces(self._power_sums(state, a, powers))
@@ -279,31 +286,27 @@ class FastEngine:
         """d rho/dt of the continuity equation at the state as it is (the integrators call it with the
         updated velocity); may sort the state first, like ``acceleration``. With density diffusion the
         energy budget is given its power sum_i m_i (p_i / rho_i^2) D_i."""
-        offsets, neighbours = self._neighbours(state)
+        lst = self._neighbours(state)
         fused = NOT_FUSED._replace(rows=self._take_fused("rows"), diffusion=self._take_fused("diffusion"))
         # V_j only where the continuity pass or the gradient's pass takes the diffusion itself (leapfrog)
         taken = fused.rows is not None or fused.diffusion is not None
         V = state.m / state.rho if self.flags.diffusion and not taken else self._none[0]
-        drho, D = self._density_rate(state, offsets, neighbours, state.rho, V,
-                                     self._gravity(state.t), fused)
+        drho, D, power = self._density_rate(state, lst, state.rho, V, self._gravity(state.t), fused)
         if D is not None:
-            p = np.empty(state.n)
-            self.passes.pressure(state.rho, self.params, p)
-            self.book.density_rate(diffusion_power(state.m, state.rho, p, D, state.is_wall))
+            self.book.density_rate(power)
         return drho
 
     def evaluate(self, state: State) -> Evaluation:
         """Steps 1-3 at the state, returned in the state's own particle order. The state is unchanged:
         the run's own state is evaluated over the list its steps use while it holds (an output then
         builds no list), any other over a new list of a sorted copy."""
-        work, offsets, neighbours, back = self._listed(state)
+        work, lst, back = self._listed(state)
         fill = np.empty(state.n)  # sum_j m_j W_ij / rho0, self included: the density pass
-        rho, p, a, drho, _, _ = self._rates(work, offsets, neighbours, with_rate=True, summation=fill)
+        rho, p, a, drho, _, _ = self._rates(work, lst, with_rate=True, summation=fill)
         out = Evaluation(rho=np.empty(state.n), p=np.empty(state.n), a=np.empty_like(state.x),
-                         pairs=pairs_within(work.x, offsets, neighbours, self.box, self.support, self.scene.dim,
-                                            self.flags.periodic))
+                         pairs=pairs_within(work.x, lst, self.box, self.support, self.scene.dim, self.flags.periodic))
         out.rho[back], out.p[back], out.a[back] = rho, p, a
-        out.fill = self._fill(work, offsets, neighbours, fill, back)
+        out.fill = self._fill(work, lst, fill, back)
         if drho is not None:
             out.drho = np.empty(state.n)
             out.drho[back] = drho
@@ -312,28 +315,28 @@ class FastEngine:
     def densities(self, state: State) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """rho, p and fill of ``evaluate`` without its forces pass and pair count: what an output's
         diagnostics read (the same passes, so the same numbers)."""
-        work, offsets, neighbours, back = self._listed(state)
+        work, lst, back = self._listed(state)
         fill = np.empty(state.n)
-        rho, p, _ = self._densities(work, offsets, neighbours, self._gravity(work.t), fill)
+        rho, p, _ = self._densities(work, lst, self._gravity(work.t), fill)
         out_rho, out_p = np.empty(state.n), np.empty(state.n)
         out_rho[back], out_p[back] = rho, p
-        return out_rho, out_p, self._fill(work, offsets, neighbours, fill, back)
+        return out_rho, out_p, self._fill(work, lst, fill, back)
 
     def _listed(self, state: State):
         """The state to evaluate over a list, the list, and where its particles sit in ``state``: the
         state itself over its cached list while that holds, else a sorted copy over a new list."""
         if self._list_holds(state):
-            return state, self._cache["offsets"], self._cache["neighbours"], slice(None)
+            return state, self._cache["list"], slice(None)
         work = state.copy()
-        offsets, neighbours = self._build(work)
-        return work, offsets, neighbours, self._back(state, work)
+        lst = self._build(work)
+        return work, lst, self._back(state, work)
 
-    def _fill(self, work: State, offsets, neighbours, summation: np.ndarray, back) -> np.ndarray:
+    def _fill(self, work: State, lst: NeighbourList, summation: np.ndarray, back) -> np.ndarray:
         """The kernel completeness S_i = sum_j m_j W_ij / rho0 in ``state``'s order: the density pass's sum
         (``summation``), or with continuity density a density pass of its own (the evolved density is
         not the sum)."""
         if self.flags.continuity:
-            self.passes.density(work.x, work.m, offsets, neighbours, self.box, self.params, summation)
+            self._density(work, lst, summation)
         out = np.empty(work.n)
         out[back] = summation / self.scene.fluid.rho0
         return out
@@ -344,15 +347,16 @@ class FastEngine:
         if not self.flags.shifting:
             return np.zeros_like(state.x)
         work = state.copy()
-        dr = self._shift(work, dt, self._sums(work, *self._build(work)))
+        dr = self._shift(work, dt, self._sums(work, self._build(work)))
         out = np.empty_like(dr)
         out[self._back(state, work)] = dr
         return out
 
-    def _sums(self, state: State, offsets, neighbours) -> np.ndarray:
+    def _sums(self, state: State, lst: NeighbourList) -> np.ndarray:
         """The shift's sums of the (cell-sorted) state over the neighbour list, by their own pass."""
         sums = np.empty((state.n, SUMS))
-        self.passes.shift_sums(state.x, state.m, state.is_wall, offsets, neighbours, self.box, self.params, sums)
+        self.passes.shift_sums(state.x, state.m, state.is_wall, lst.offsets, lst.neighbours, self.box, self.params,
+                               sums)
         return sums
 
     def _shift(self, state: State, dt: float, sums: np.ndarray) -> np.ndarray:
@@ -394,8 +398,8 @@ class FastEngine:
         """Velocity, density and pressure at ``points`` from the fluid particles (cell list)."""
         work = state.copy()
         cells, start, grid = self._sort(work, self.support)
-        offsets, neighbours = build_list(work.x, cells, start, grid, self.support, state.dim, self.flags.periodic)
-        rho, p, _ = self._densities(work, offsets, neighbours, self._gravity(work.t))
+        lst = build_list(work.x, cells, start, grid, self.support, state.dim, self.flags.periodic)
+        rho, p, _ = self._densities(work, lst, self._gravity(work.t))
         dim = state.dim
         V = np.where(work.is_wall, 0.0, work.m / rho)
         values = np.ascontiguousarray(np.column_stack([work.v, rho, p]))

@@ -72,8 +72,9 @@ class Loop:
 
 
 def loop(func: FunctionType | None = None, *, fastmath: Any = False) -> Loop | Callable[[FunctionType], Loop]:
-    """Decorator: ``@loop`` or ``@loop(fastmath=FASTMATH)`` for a function whose outer loop is a
-    ``prange`` over its first argument's rows."""
+    """Decorator: ``@loop`` or ``@loop(fastmath=FASTMATH)`` for a function whose loops are ``prange``
+    over its first argument's rows (or over chunks of them, fast/density.py): the build follows that
+    length."""
     if func is None:
         return lambda f: Loop(f, fastmath)
     return Loop(func, fastmath)

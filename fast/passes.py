@@ -3,7 +3,9 @@
 continuity density), Antuono's density gradients (unless the forces pass takes them), forces
 (step 3, with the kernel correction's matrices and, for the Euler schemes, the density diffusion's
 velocity-free part), the particle shift's sums of a given state (a step's come from its forces pass)
-and the step-6 interpolation, as gather loops parallel over particles (no atomics).
+and the step-6 interpolation, as loops parallel over particles with no atomics: gather loops, but
+for the density and continuity passes, which take each pair once (fast/density.py) unless an axis
+is periodic.
 
 Every flag is a closure constant of the loops, so Numba/LLVM remove the branches of effects the
 scene does not name: a scene without viscosity runs a loop with no viscosity code in it. The
@@ -28,11 +30,12 @@ from sph.fast.walls import compile_walls
 
 class Passes(NamedTuple):
     """The compiled loops (compiled on first call, cached on disk), with their arguments."""
-    density: Callable       # (x, m, offsets, neighbours, box, params, rho)
+    density: Callable       # (x, m, offsets, upper, neighbours, chunks, box, params, rho)
     pressure: Callable      # (rho, params, p)
     walls: Callable         # Adami: (x, v, rho, p, is_wall, offsets, neighbours, box, g, params, v_eff)
     per_particle: Callable  # (m, rho, p, V, p_over_rho2)
-    continuity: Callable    # (x, v, m, rho, V, is_wall, offsets, neighbours, box, g, params, rows, drho, D)
+    continuity: Callable    # (x, v, m, rho, V, is_wall, offsets, upper, neighbours, chunks, box, g, params, rows,
+                            #  drho, D)
     density_gradient: Callable  # Antuono's rows: (x, V, rho, is_wall, offsets, neighbours, box, params, rows)
     forces: Callable        # (x, v, m, rho, p, V, p_over_rho2, is_wall, offsets, neighbours, box, g, params, a,
                             #  shift_sums, rows, D) -> the energy budget's power sums

@@ -167,7 +167,7 @@ def test_the_forces_pass_takes_the_same_shift_sums_as_their_own_pass(config):
     state = _random_state(scene, 0.3, 0.2, 0.5, seed=11)
     engine.acceleration(state)  # sorts the state into cell order, takes the sums
     fused = engine._fused.shift_sums
-    alone = engine._sums(state, *engine._neighbours(state))
+    alone = engine._sums(state, engine._neighbours(state))
     assert np.any(fused[:, :scene.dim] != 0.0) and np.all(fused[~state.is_wall, 3] > 0.0)
     np.testing.assert_allclose(fused, alone, rtol=1e-12, atol=1e-12 * np.abs(alone).max())
 
@@ -222,9 +222,10 @@ def test_the_forces_pass_takes_antuonos_gradients_for_the_euler_schemes(config, 
     state.rho = state.m / (scene.discretisation.dx ** scene.dim) * (1 + 0.01 * np.sin(7 * state.x[:, -1]))
     engine.acceleration(state)  # sorts the state into cell order, takes the gradients
     fused = engine._fused.rows  # Antuono's rows: rho, V (0 for walls), G
-    offsets, neighbours = engine._neighbours(state)
+    lst = engine._neighbours(state)
+    offsets, neighbours = lst.offsets, lst.neighbours
     alone = np.empty_like(fused)
-    rates = engine._rates(state, offsets, neighbours)  # the densities and volumes the forces pass saw
+    rates = engine._rates(state, lst)  # the densities and volumes the forces pass saw
     V = state.m / rates[0]
     engine.passes.density_gradient(state.x, V, rates[0], state.is_wall, offsets, neighbours, engine.box,
                                    engine.params, alone)
@@ -327,6 +328,136 @@ def test_cell_list_finds_exactly_the_brute_force_pairs(seed, n, dim, periodic):
     np.fill_diagonal(r2, np.inf)
     brute = set(zip(*np.nonzero(r2 < support**2)))
     assert found == {(int(i), int(j)) for i, j in brute}
+
+
+def _listed_points(seed: int, n: int, dim: int, periodic: tuple[bool, ...], reach: float):
+    """n random points in the unit box, sorted into cell order, and their neighbour list."""
+    from sph.fast.neighbours import build_list
+    x = np.random.default_rng(seed).uniform(0, 1, size=(n, dim))
+    grid = make_grid(x, reach, periodic, np.zeros(dim), np.ones(dim))
+    cells = np.empty(n, dtype=np.int64)
+    cell_of(x, grid.lower, grid.edge, grid.count, cells)
+    order, start = counting_sort(cells, grid.cells)
+    x = np.ascontiguousarray(x[order])
+    return x, grid, build_list(x, cells[order], start, grid, reach, dim, periodic + (False,) * (3 - dim))
+
+
+@given(seed=st.integers(0, 2**16), n=st.integers(1, 1500), dim=st.integers(1, 3),
+       periodic=st.lists(st.booleans(), min_size=3, max_size=3), reach=st.floats(0.02, 0.3))
+@settings(max_examples=40, deadline=None)
+def test_the_list_holds_each_particles_lower_then_upper_neighbours_and_colourable_chunks(seed, n, dim, periodic,
+                                                                                         reach):
+    """fast/neighbours.py: i's candidates below i come first (up to upper[i]), then those above; the
+    pairs are the brute-force ones; without a periodic axis every chunk's upper neighbours lie in it or
+    the next chunk (so chunks of one parity never add to the same density), chunks of >= CHUNK particles."""
+    from sph.fast.neighbours import CHUNK, pair_symmetric
+    periodic = tuple(periodic[:dim])
+    x, grid, lst = _listed_points(seed, n, dim, periodic, reach)
+    offsets, upper, neighbours, chunks = lst.offsets, lst.upper, lst.neighbours, lst.chunks
+    found = set()
+    for i in range(n):
+        below, above = neighbours[offsets[i]:upper[i]], neighbours[upper[i]:offsets[i + 1]]
+        assert np.all(below < i) and np.all(above > i)
+        found.update((i, int(j)) for j in neighbours[offsets[i]:offsets[i + 1]])
+    assert len(found) == len(neighbours)  # no pair twice
+    d = x[:, None, :] - x[None, :, :]
+    d = np.where(np.array(periodic), d - np.round(d), d)
+    r2 = np.einsum("ijk,ijk->ij", d, d)
+    np.fill_diagonal(r2, np.inf)
+    assert found == {(int(i), int(j)) for i, j in zip(*np.nonzero(r2 < reach**2))}
+    assert chunks[0] == 0 and chunks[-1] == n and np.all(np.diff(chunks) > 0)
+    assert np.all(np.diff(chunks)[:-1] >= CHUNK)
+    if pair_symmetric(periodic + (False,) * (3 - dim)):
+        for k in range(len(chunks) - 1):
+            ends = [neighbours[upper[i]:offsets[i + 1]].max() for i in range(chunks[k], chunks[k + 1])
+                    if offsets[i + 1] > upper[i]]
+            assert not ends or max(ends) < chunks[min(k + 2, len(chunks) - 1)]
+
+
+def _pair_pass_setup(n: int = 5000, h: float = 0.012, seed: int = 3):
+    """A dense random 2-D state for one pair pass at N = 5000 (its parallel build), its list, a scene's
+    flags and params with this h, and 20 % of the particles walls."""
+    from sph.fast.flags import flags_for, params_for
+    table = _table(2, "wendland_c2", "monaghan", False, None, None, True, diffusion="molteni")
+    scene = sph.parse_scene(table)
+    norm = params_for(scene).norm * (scene.discretisation.h / h) ** 2  # C_2 / h^2
+    params = params_for(scene)._replace(h=h, support2=(2 * h) ** 2, norm=norm)
+    x, grid, lst = _listed_points(seed, n, 2, (False, False), 2 * h * 1.15)
+    rng = np.random.default_rng(seed + 1)
+    fields = {"m": rng.uniform(0.5, 1.5, n), "v": rng.normal(size=(n, 2)), "rho": rng.uniform(900, 1100, n),
+              "is_wall": rng.random(n) < 0.2}
+    return flags_for(scene), params, x, grid, lst, fields
+
+
+@pytest.mark.parametrize("periodic", [(False, False), (True, True)], ids=["pair-symmetric", "gathered"])
+def test_the_density_pass_is_the_brute_force_sum_in_both_builds(periodic):
+    """fast/density.py at N = 5000 (the parallel build) and in its serial build: the same bits (the
+    chunks fix the sums' order, whatever the threads), and sum_j m_j W_ij over all pairs to round-off.
+    The gathering build (periodic flags) runs over the same non-periodic list (box 0: no image)."""
+    from sph.fast.density import compile_density
+    from sph.fast.kernels import shape
+    flags, params, x, grid, lst, fields = _pair_pass_setup()
+    m, n, h = fields["m"], len(x), params.h
+    density = compile_density(flags._replace(periodic=periodic + (False,)))
+    args = (x, m, lst.offsets, lst.upper, lst.neighbours, lst.chunks, grid.box, params)
+    rho_parallel, rho_serial = np.empty(n), np.empty(n)
+    density.parallel(*args, rho_parallel)
+    density.serial(*args, rho_serial)
+    np.testing.assert_array_equal(rho_parallel, rho_serial)
+    d = x[:, None, :] - x[None, :, :]
+    q = np.sqrt(np.einsum("ijk,ijk->ij", d, d)) / h
+    w = np.where(q < 2, np.vectorize(lambda q: shape(q, flags.kernel, 2)[0])(np.minimum(q, 2)), 0.0) * params.norm
+    np.testing.assert_allclose(rho_parallel, w @ m, rtol=1e-13)
+
+
+@pytest.mark.parametrize("diffusion", [None, "molteni", "fourtakas", "antuono", "given"])
+@pytest.mark.parametrize("adami", [False, True])
+def test_the_pair_symmetric_continuity_pass_is_the_gathered_one(diffusion, adami):
+    """fast/continuity.py: each pair taken once (no periodic axis) gives the rate and the diffusion term
+    that each particle's own sum gives (the periodic build, over the same list), to round-off; the
+    parallel and serial builds agree to the bit. Walls mixed in, with and without Adami's model;
+    "given": Molteni's D_i taken by the forces pass (the Euler schemes), added to the rate. The
+    returned power is sum_i m_i (p_i / rho_i^2) D_i over the fluid, p_i clamped at 0."""
+    from sph.fast.continuity import compile_continuity
+    from sph.fast.correction import RHO, row_width
+    from sph.fast.flags import DIFFUSION_CODES
+    from sph.fast.eos import tait_pressure
+    flags, params, x, grid, lst, f = _pair_pass_setup()
+    given = diffusion == "given"
+    flags = flags._replace(diffusion=DIFFUSION_CODES["molteni" if given else diffusion], diffusion_at_forces=given,
+                           adami=adami, clamp=True)
+    assert flags.term_at_forces == given
+    n, rng = len(x), np.random.default_rng(9)
+    D_given = np.where(f["is_wall"], 0.0, rng.normal(size=n))  # the forces pass's D_i: 0 for walls
+    V = f["m"] / f["rho"]
+    rows = np.zeros((n, row_width(2)))  # Antuono's rows: rho, V over the fluid, G
+    rows[:, RHO], rows[:, VOLUME] = f["rho"], np.where(f["is_wall"], 0.0, V)
+    rows[~f["is_wall"], GRADIENT:] = rng.normal(scale=1e3, size=(int((~f["is_wall"]).sum()), 2))
+    g = np.array([0.0, -9.81, 0.0])
+    out = {}
+    for name, periodic, build in [("pair", (False, False, False), "parallel"), ("pair serial", (False,) * 3, "serial"),
+                                  ("gathered", (True, True, False), "parallel")]:
+        drho, D = np.empty(n), D_given.copy()
+        continuity = getattr(compile_continuity(flags._replace(periodic=periodic)), build)
+        power = continuity(x, f["v"], f["m"], f["rho"], V, f["is_wall"], lst.offsets, lst.upper, lst.neighbours,
+                           lst.chunks, grid.box, g, params, rows, drho, D)
+        out[name] = (drho, D if diffusion else np.zeros(n), power)
+    for k in range(2):  # the power is a reduction over particles: its last bits follow the threads (fast/jit.py)
+        np.testing.assert_array_equal(out["pair"][k], out["pair serial"][k])
+        scale = np.abs(out["gathered"][k]).max()
+        np.testing.assert_allclose(out["pair"][k], out["gathered"][k], rtol=0, atol=1e-12 * max(scale, 1e-300))
+    assert out["pair"][2] == pytest.approx(out["pair serial"][2], rel=1e-13)
+    drho, D, power = out["pair"]
+    assert np.any(drho != 0.0) and (diffusion is None or np.any(D[~f["is_wall"]] != 0.0))
+    assert np.all(D[f["is_wall"]] == 0.0)
+    if given:
+        np.testing.assert_array_equal(D, D_given)
+    if adami:
+        assert np.all(drho[f["is_wall"]] == 0.0)
+    p = np.maximum([tait_pressure(r, params.rho0, params.k, params.gamma, params.background) for r in f["rho"]], 0.0)
+    expected = np.sum(np.where(f["is_wall"], 0.0, f["m"] * p / f["rho"] ** 2 * D)) if diffusion else 0.0
+    assert power == pytest.approx(expected, rel=1e-12, abs=1e-12 * np.sum(np.abs(f["m"] * p / f["rho"] ** 2 * D)))
+    assert diffusion is None or np.any(p[~f["is_wall"]] == 0.0) and np.any(p > 0.0)  # the clamp was met
 
 
 def test_fast_imports_no_physics_from_reference():
