@@ -17,7 +17,7 @@ from sph.fast.flags import ANTUONO, FASTMATH, MOLTENI, Flags
 from sph.fast.geometry import components, separation
 from sph.fast.jit import loop
 from sph.fast.kernels import shape
-from sph.fast.neighbours import pair_symmetric
+from sph.fast.neighbours import chunks_of_colour, colours, pair_symmetric
 
 
 @numba.njit(cache=True, inline="always")
@@ -68,7 +68,7 @@ def compile_continuity(flags: Flags) -> Callable:
     GIVEN = flags.term_at_forces  # D_i taken by the forces pass
     SUMS_D = DIFFUSION != 0 and not GIVEN  # this pass sums the diffusion
     SYMMETRIC = pair_symmetric(flags.periodic)
-    COLOURS = 2 if SYMMETRIC else 1  # chunks of one colour run in parallel (fast/density.py)
+    COLOURS = colours(flags.periodic)  # chunks of one colour run in parallel (fast/density.py)
 
     @loop(fastmath=FASTMATH)
     def continuity(x, v, m, rho, V, is_wall, offsets, upper, neighbours, chunks, box, g, params, rows, drho, D):
@@ -97,9 +97,8 @@ def compile_continuity(flags: Flags) -> Callable:
             drho[i] = 0.0
             if SUMS_D:
                 D[i] = 0.0
-        n_chunks = len(chunks) - 1
         for colour in range(COLOURS):
-            for c in prange((n_chunks - colour + COLOURS - 1) // COLOURS):
+            for c in prange(chunks_of_colour(chunks, colour, COLOURS)):
                 chunk = COLOURS * c + colour
                 for i in range(chunks[chunk], chunks[chunk + 1]):
                     rate = 0.0

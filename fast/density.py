@@ -22,7 +22,7 @@ from sph.fast.flags import FASTMATH, Flags
 from sph.fast.geometry import separation
 from sph.fast.jit import loop
 from sph.fast.kernels import shape
-from sph.fast.neighbours import pair_symmetric
+from sph.fast.neighbours import chunks_of_colour, colours, pair_symmetric
 
 
 @numba.njit(cache=True, inline="always")
@@ -36,7 +36,7 @@ def compile_density(flags: Flags) -> Callable:
     KERNEL, DIM = flags.kernel, flags.dim
     PX, PY, PZ = flags.periodic
     SYMMETRIC = pair_symmetric(flags.periodic)
-    COLOURS = 2 if SYMMETRIC else 1  # chunks of one colour run in parallel
+    COLOURS = colours(flags.periodic)  # chunks of one colour run in parallel
 
     @loop(fastmath=FASTMATH)
     def density(x, m, offsets, upper, neighbours, chunks, box, params, rho):
@@ -45,9 +45,8 @@ def compile_density(flags: Flags) -> Callable:
         w_self = shape(0.0, KERNEL, DIM)[0] * norm
         for i in prange(len(m)):
             rho[i] = summation_density(m[i], w_self)
-        n_chunks = len(chunks) - 1
         for colour in range(COLOURS):
-            for c in prange((n_chunks - colour + COLOURS - 1) // COLOURS):
+            for c in prange(chunks_of_colour(chunks, colour, COLOURS)):
                 k = COLOURS * c + colour
                 for i in range(chunks[k], chunks[k + 1]):
                     m_i = m[i]

@@ -58,7 +58,7 @@ def compile_list(dim: int, periodic: tuple[bool, bool, bool]):
     @loop
     def fill(x, cell, start, cell_count, cell_periodic, box, reach2, offsets, upper, neighbours, highest):
         """The candidates below i from offsets[i], those above from upper[i]; ``highest`` gets the
-        largest of them (i if none is above), for the density pass's chunks."""
+        largest of them (i if none is above), for the pair-symmetric passes' chunks."""
         for i in prange(len(cell)):
             cx, cy, cz = cell_coords(cell[i], cell_count)
             at_lower = offsets[i]
@@ -108,6 +108,18 @@ def pair_symmetric(periodic: tuple[bool, bool, bool]) -> bool:
     """Do the density and continuity passes take each pair once (no periodic axis), or gather (module
     docstring)? The list's chunks follow the same rule."""
     return not any(periodic)
+
+
+def colours(periodic: tuple[bool, bool, bool]) -> int:
+    """How many colours of chunks those passes run one after another: 2 where they take each pair once
+    (chunks of one colour never add to the same particle), 1 where they gather."""
+    return 2 if pair_symmetric(periodic) else 1
+
+
+@numba.njit(cache=True, inline="always")
+def chunks_of_colour(chunks, colour, COLOURS):
+    """How many of the list's chunks have ``colour``: chunk k = COLOURS c + colour, c = 0, 1, ..."""
+    return (len(chunks) - 1 - colour + COLOURS - 1) // COLOURS
 
 
 @numba.njit(cache=True, nogil=True)
