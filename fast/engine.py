@@ -22,7 +22,7 @@ from sph.fast.budget import fluid_work, power_sums
 from sph.fast.cells import cell_of, counting_sort, make_grid
 from sph.fast.correction import row_width
 from sph.fast.flags import ANTUONO, flags_for, params_for
-from sph.fast.forces import gravity_ramp, velocity_damping_rate
+from sph.fast.forces import gravity_ramp, row_columns, velocity_damping_rate
 from sph.fast.integrate import INTEGRATORS, drift
 from sph.fast.jit import loop
 from sph.fast.neighbours import NeighbourList, build_list, max_displacement2, pairs_within
@@ -76,6 +76,7 @@ class FastEngine:
         self.scene = scene
         self.flags = flags_for(scene)
         self.passes = compile_passes(self.flags)
+        self._row_width = row_columns(self.flags)[1]
         self.params = params_for(scene)
         self.support = scene.discretisation.support
         gravity = scene.effects.gravity
@@ -101,10 +102,10 @@ class FastEngine:
     def memory_bytes(self, n: int) -> int:
         """The state, the neighbour list (4 bytes an entry within support + skin, counted and then
         filled), its offsets, upper starts, counts (and those below), highest neighbours, cells and the
-        positions it was built at."""
+        positions it was built at, and the forces pass's packed rows."""
         d = self.scene.dim
         entries = n * ball_count(d, self.support + self.skin, self.scene.discretisation.dx)
-        return int(state_bytes(n, d) + 4 * entries + n * 8 * (6 + d))
+        return int(state_bytes(n, d) + 4 * entries + n * 8 * (6 + d + self._row_width))
 
     # -- cells and neighbour lists -------------------------------------------------------------
     def _sort(self, state: State, reach: float):
@@ -176,8 +177,8 @@ class FastEngine:
         g = self._gravity(state.t)
         rho, p, v = self._densities(state, lst, g, summation)
         offsets, neighbours = lst.offsets, lst.neighbours
-        V, p_over_rho2 = np.empty(n), np.empty(n)
-        passes.per_particle(state.m, rho, p, V, p_over_rho2)
+        V, packed = np.empty(n), np.empty((n, self._row_width))  # packed: the forces pass's rows
+        passes.per_particle(state.x, v, state.m, rho, p, state.is_wall, V, packed)
         a = np.empty((n, dim))
         if flags.damping:
             params = params._replace(zeta=velocity_damping_rate(state.t, self.damping.rate, self.damping.duration))
@@ -185,8 +186,7 @@ class FastEngine:
         rows = np.empty((n, row_width(dim))) if flags.gradient_at_forces else None  # Antuono's
         diffusion = np.empty(n) if flags.term_at_forces else None
         visc_power, visc_drift, wall_power, wall_drift = passes.forces(
-                      state.x, v, state.m, rho, p, V, p_over_rho2, state.is_wall, offsets, neighbours,
-                      self.box, g, params, a, shift_sums,
+                      packed, offsets, neighbours, self.box, g, params, a, shift_sums,
                       rows if rows is not None else self._none,
                       diffusion if diffusion is not None else self._none[0])
         fused = Fused(shift_sums if flags.shifting else None, rows, diffusion)

@@ -117,12 +117,60 @@ def share_dot(s, u, DIM):
     return out
 
 
-@loop
-def per_particle(m, rho, p, V, p_over_rho2):
-    """V_i = m_i / rho_i and p_i / rho_i^2, once per evaluation instead of once per pair."""
-    for i in prange(len(m)):
-        V[i] = m[i] / rho[i]
-        p_over_rho2[i] = p[i] / (rho[i] * rho[i])
+# The forces pass reads a particle's values from one row of a packed array, not from six arrays: all of a
+# neighbour's values in one or two cache lines. The forces pass of the plain step at N = 1e5 and 1e6 ran in 0.80
+# of its time on the packed rows, 0.85-0.87 with the packing pass (docs/architecture.md, the fast engine's
+# performance notes). The columns, each present only where a term of the flags reads it: X and VEL (DIM each),
+# RHO, MASS, WALL (1.0 for a wall particle), P_RHO2 (p/rho^2: the monaghan pressure), VOLUME (m/rho), PRESSURE.
+ROW_COLUMNS = ("X", "VEL", "RHO", "MASS", "WALL", "P_RHO2", "VOLUME", "PRESSURE")
+
+
+def row_columns(flags: Flags) -> tuple[tuple[int, ...], int]:
+    """Where each of ROW_COLUMNS starts in a packed row (-1: not read for these flags), and the row's width."""
+    lecture_pressure = flags.pressure and flags.lecture
+    volume = (lecture_pressure or flags.viscosity == LAPLACIAN or flags.correction or flags.gradient_at_forces
+              or flags.term_at_forces)
+    widths = {"X": flags.dim, "VEL": flags.dim, "RHO": 1, "MASS": 1, "WALL": 1,
+              "P_RHO2": 1 if flags.pressure and not flags.lecture else 0, "VOLUME": 1 if volume else 0,
+              "PRESSURE": 1 if lecture_pressure else 0}
+    starts, width = [], 0
+    for name in ROW_COLUMNS:
+        starts.append(width if widths[name] else -1)
+        width += widths[name]
+    return tuple(starts), width
+
+
+@numba.njit(cache=True, inline="always")
+def row_vector(P, i, col, DIM):
+    """Columns col .. col + DIM - 1 of row i as three components, zeros beyond DIM."""
+    return P[i, col], P[i, col + 1] if DIM > 1 else 0.0, P[i, col + 2] if DIM > 2 else 0.0
+
+
+def compile_per_particle(flags: Flags) -> Callable:
+    """The pass that packs each particle's row for the forces pass, for one set of flags."""
+    DIM = flags.dim
+    X, VEL, RHO, MASS, WALL, P_RHO2, VOLUME, PRESSURE_COL = row_columns(flags)[0]
+
+    @loop
+    def per_particle(x, v, m, rho, p, is_wall, V, P):
+        """V_i = m_i / rho_i and p_i / rho_i^2, once per evaluation instead of once per pair, and row i
+        of the packed rows P (``row_columns``; ``v`` the velocities the wall model gives the walls)."""
+        for i in prange(len(m)):
+            V[i] = m[i] / rho[i]
+            for comp in range(DIM):
+                P[i, X + comp] = x[i, comp]
+                P[i, VEL + comp] = v[i, comp]
+            P[i, RHO] = rho[i]
+            P[i, MASS] = m[i]
+            P[i, WALL] = 1.0 if is_wall[i] else 0.0
+            if P_RHO2 >= 0:
+                P[i, P_RHO2] = p[i] / (rho[i] * rho[i])
+            if VOLUME >= 0:
+                P[i, VOLUME] = V[i]
+            if PRESSURE_COL >= 0:
+                P[i, PRESSURE_COL] = p[i]
+
+    return per_particle
 
 
 def compile_forces(flags: Flags) -> Callable:
@@ -132,12 +180,13 @@ def compile_forces(flags: Flags) -> Callable:
     LECTURE, PRESSURE, GRAVITY, VISCOSITY = flags.lecture, flags.pressure, flags.gravity, flags.viscosity
     DAMPING, CORRECTION, WALLS, SHIFT = flags.damping, flags.correction, flags.walls, flags.shifting
     DIFFUSION, GRADIENT, TERM = flags.diffusion, flags.gradient_at_forces, flags.term_at_forces
+    X, VEL, RHO, MASS, WALL, P_RHO2, VOLUME, PRESSURE_COL = row_columns(flags)[0]
 
     @loop(fastmath=FASTMATH)
-    def forces(x, v, m, rho, p, V, p_over_rho2, is_wall, offsets, neighbours, box, g, params, a, shift_sums, rows,
-               D):
-        """a_i = gravity + pressure term + viscosity term for every fluid particle i, 0 for walls
-        (``v`` holds the velocities the wall model gives the wall particles); with CORRECTION the
+    def forces(P, offsets, neighbours, box, g, params, a, shift_sums, rows, D):
+        """a_i = gravity + pressure term + viscosity term for every fluid particle i, 0 for walls, from the
+        particles' packed rows P (``row_columns``: their velocities those the wall model gives the wall
+        particles); with CORRECTION the
         pressure term along L_i gradW_ij, L_i = M_i^(-1) taken here (below). Returns the energy budget's
         (sum_i m_i s_i . v_i, sum_i m_i s_i . a_i) over the fluid (sph/core/budget.py: power_sums) for
         the viscosity's share s_i of a_i and for the walls' own share of the pressure term (zeros for a
@@ -162,7 +211,7 @@ def compile_forces(flags: Flags) -> Callable:
         visc_drift = 0.0
         wall_power = 0.0
         wall_drift = 0.0
-        for i in prange(len(m)):
+        for i in prange(len(P)):
             a0 = 0.0
             a1 = 0.0
             a2 = 0.0
@@ -175,7 +224,7 @@ def compile_forces(flags: Flags) -> Callable:
             q0 = 0.0  # the shift's weighted gradient and completeness
             q1 = 0.0
             q2 = 0.0
-            fill = m[i] * inv_rho0 * w_self if SHIFT else 0.0
+            fill = P[i, MASS] * inv_rho0 * w_self if SHIFT else 0.0
             b0 = 0.0  # the pressure term's sum_j c_ij x_ij, before L_i (CORRECTION)
             b1 = 0.0
             b2 = 0.0
@@ -183,9 +232,9 @@ def compile_forces(flags: Flags) -> Callable:
             M_f = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # Antuono's moments and gradient sum, fluid neighbours
             g_f = (0.0, 0.0, 0.0)
             diffusion = 0.0  # Molteni's or Fourtakas's sum, fluid neighbours
-            if is_wall[i]:
+            if P[i, WALL] != 0.0:
                 if GRADIENT:
-                    write_row(rows, i, rho[i], 0.0, (0.0, 0.0, 0.0), DIM)
+                    write_row(rows, i, P[i, RHO], 0.0, (0.0, 0.0, 0.0), DIM)
                 if TERM:
                     D[i] = 0.0
                 if SHIFT:
@@ -194,51 +243,51 @@ def compile_forces(flags: Flags) -> Callable:
                 for comp in range(DIM):
                     a[i, comp] = 0.0
                 continue
-            rho_i = rho[i]
-            V_i = V[i]
-            v_i = components(v, i, DIM)
+            rho_i = P[i, RHO]
+            V_i = P[i, VOLUME] if VOLUME >= 0 else 0.0  # read by the terms that have the column
+            v_i = row_vector(P, i, VEL, DIM)
             for t in range(offsets[i], offsets[i + 1]):
                 j = neighbours[t]
-                d0, d1, d2, r2 = separation(x, i, j, box, DIM, PX, PY, PZ)
+                d0, d1, d2, r2 = separation(P, i, j, box, DIM, PX, PY, PZ)
                 if r2 >= support2:
                     continue
                 w, dw_q, d2w = shape(math.sqrt(r2) / h, KERNEL, DIM)
                 dW_r = dw_q * grad_norm  # W'(r)/r
-                rho_j = rho[j]
-                v_j = components(v, j, DIM)
+                rho_j = P[j, RHO]
+                v_j = row_vector(P, j, VEL, DIM)
                 v_ij = (v_i[0] - v_j[0], v_i[1] - v_j[1], v_i[2] - v_j[2])
                 coef = 0.0  # a_i += coef x_ij: the terms along gradW_ij
                 along_v = (0.0, 0.0, 0.0)  # a_i += along_v: the terms along the velocities
                 if PRESSURE:
                     if LECTURE:
-                        c_p = pressure_lecture(p[i], V_i, p[j], V[j], rho_i, dW_r)
+                        c_p = pressure_lecture(P[i, PRESSURE_COL], V_i, P[j, PRESSURE_COL], P[j, VOLUME], rho_i, dW_r)
                     else:
-                        c_p = pressure_monaghan(m[j], p_over_rho2[i], p_over_rho2[j], dW_r)
+                        c_p = pressure_monaghan(P[j, MASS], P[i, P_RHO2], P[j, P_RHO2], dW_r)
                     if CORRECTION:  # gradW_ij -> L_i gradW_ij: L_i applied to the sum after the loop
                         b0 += c_p * d0
                         b1 += c_p * d1
                         b2 += c_p * d2
-                        M_c = moments_pair(M_c, V[j] * dW_r, d0, d1, d2)
+                        M_c = moments_pair(M_c, P[j, VOLUME] * dW_r, d0, d1, d2)
                     else:
                         coef += c_p
-                    if WALLS and is_wall[j]:  # the p_j half alone (reference/forces.py: wall_pressure)
+                    if WALLS and P[j, WALL] != 0.0:  # the p_j half alone (reference/forces.py: wall_pressure)
                         if LECTURE:
-                            c_w = pressure_lecture(0.0, V_i, p[j], V[j], rho_i, dW_r)
+                            c_w = pressure_lecture(0.0, V_i, P[j, PRESSURE_COL], P[j, VOLUME], rho_i, dW_r)
                         else:
-                            c_w = pressure_monaghan(m[j], 0.0, p_over_rho2[j], dW_r)
+                            c_w = pressure_monaghan(P[j, MASS], 0.0, P[j, P_RHO2], dW_r)
                         w0 += c_w * d0  # with CORRECTION, L_i applied after the loop
                         w1 += c_w * d1
                         w2 += c_w * d2
                 if VISCOSITY == LAPLACIAN:
                     lapW = (d2w + (DIM - 1) * dw_q) * grad_norm  # W'' + (d-1) W'/r
                     if LECTURE:
-                        along_v = viscosity_laplacian(mu, lapW, rho_i, V_i, V[j], v_i, v_j)
+                        along_v = viscosity_laplacian(mu, lapW, rho_i, V_i, P[j, VOLUME], v_i, v_j)
                     else:
-                        along_v = viscosity_laplacian_symmetric(mu, lapW, rho_i, V[j], v_ij)
+                        along_v = viscosity_laplacian_symmetric(mu, lapW, rho_i, P[j, VOLUME], v_ij)
                 elif VISCOSITY == MORRIS:
-                    along_v = viscosity_morris(m[j], mu, rho_i, rho_j, r2, dW_r, eta2, v_ij)
+                    along_v = viscosity_morris(P[j, MASS], mu, rho_i, rho_j, r2, dW_r, eta2, v_ij)
                 elif VISCOSITY == ARTIFICIAL:
-                    c_v = viscosity_artificial(m[j], alpha, c0, h, eta2, rho_i, rho_j, r2, dW_r, v_ij, (d0, d1, d2))
+                    c_v = viscosity_artificial(P[j, MASS], alpha, c0, h, eta2, rho_i, rho_j, r2, dW_r, v_ij, (d0, d1, d2))
                     coef += c_v
                     s0 += c_v * d0
                     s1 += c_v * d1
@@ -254,18 +303,18 @@ def compile_forces(flags: Flags) -> Callable:
                 a1 += coef * d1
                 a2 += coef * d2
                 if SHIFT:
-                    c_s, f_s = shift_pair(w * norm, dW_r, params.w_dx, m[j] * inv_rho0)
+                    c_s, f_s = shift_pair(w * norm, dW_r, params.w_dx, P[j, MASS] * inv_rho0)
                     q0 += c_s * d0
                     q1 += c_s * d1
                     q2 += c_s * d2
                     fill += f_s
-                if GRADIENT and not is_wall[j]:
-                    dW_V = V[j] * dW_r
+                if GRADIENT and P[j, WALL] == 0.0:
+                    dW_V = P[j, VOLUME] * dW_r
                     M_f = moments_pair(M_f, dW_V, d0, d1, d2)
                     g_f = gradient_pair(g_f, rho_j - rho_i, dW_V, d0, d1, d2)
-                if TERM and not is_wall[j]:
+                if TERM and P[j, WALL] == 0.0:
                     diffusion += difference_velocity_free(DIFFUSION, rho_i, rho_j, d0, d1, d2, g, rho0, k,
-                                                          inv_gamma) * (dW_r * V[j])
+                                                          inv_gamma) * (dW_r * P[j, VOLUME])
             if CORRECTION:
                 L_i = inverse(M_c[0], M_c[1], M_c[2], M_c[3], M_c[4], M_c[5], DIM)
                 c_0, c_1, c_2 = apply(L_i, (b0, b1, b2))
@@ -295,11 +344,11 @@ def compile_forces(flags: Flags) -> Callable:
             if DIM > 2:
                 a[i, 2] = a2
             if VISCOSITY != 0:
-                visc_power += m[i] * share_dot((s0, s1, s2), v_i, DIM)
-                visc_drift += m[i] * share_dot((s0, s1, s2), (a0, a1, a2), DIM)
+                visc_power += P[i, MASS] * share_dot((s0, s1, s2), v_i, DIM)
+                visc_drift += P[i, MASS] * share_dot((s0, s1, s2), (a0, a1, a2), DIM)
             if WALLS:
-                wall_power += m[i] * share_dot((w0, w1, w2), v_i, DIM)
-                wall_drift += m[i] * share_dot((w0, w1, w2), (a0, a1, a2), DIM)
+                wall_power += P[i, MASS] * share_dot((w0, w1, w2), v_i, DIM)
+                wall_drift += P[i, MASS] * share_dot((w0, w1, w2), (a0, a1, a2), DIM)
             if SHIFT:
                 shift_sums[i, 0] = q0
                 shift_sums[i, 1] = q1

@@ -22,7 +22,7 @@ from sph.fast.correction import compile_density_gradient
 from sph.fast.density import compile_density
 from sph.fast.eos import compile_pressure
 from sph.fast.flags import Flags
-from sph.fast.forces import compile_forces, per_particle
+from sph.fast.forces import compile_forces, compile_per_particle
 from sph.fast.interpolate import compile_interpolate
 from sph.fast.shifting import compile_shift_sums, displacement, max_fluid_speed
 from sph.fast.walls import compile_walls
@@ -33,12 +33,12 @@ class Passes(NamedTuple):
     density: Callable       # (x, m, offsets, upper, neighbours, chunks, box, params, rho)
     pressure: Callable      # (rho, params, p)
     walls: Callable         # Adami: (x, v, rho, p, is_wall, offsets, neighbours, box, g, params, v_eff)
-    per_particle: Callable  # (m, rho, p, V, p_over_rho2)
+    per_particle: Callable  # V and the forces pass's packed rows: (x, v, m, rho, p, is_wall, V, P)
     continuity: Callable    # (x, v, m, rho, V, is_wall, offsets, upper, neighbours, chunks, box, g, params, rows,
                             #  drho, D)
     density_gradient: Callable  # Antuono's rows: (x, V, rho, is_wall, offsets, neighbours, box, params, rows)
-    forces: Callable        # (x, v, m, rho, p, V, p_over_rho2, is_wall, offsets, neighbours, box, g, params, a,
-                            #  shift_sums, rows, D) -> the energy budget's power sums
+    forces: Callable        # (P, offsets, neighbours, box, g, params, a, shift_sums, rows, D) -> the energy
+                            #  budget's power sums
     interpolate: Callable   # (points, x, V, values, cell_lower, edge, count, start, periodic, box, params, out, shepard)
     shift_sums: Callable    # (x, m, is_wall, offsets, neighbours, box, params, sums)
     displacement: Callable  # the shift from its sums: (sums, is_wall, scale, dr)
@@ -49,7 +49,7 @@ class Passes(NamedTuple):
 def compile_passes(flags: Flags) -> Passes:
     """The specialised loops for one set of flags."""
     return Passes(density=compile_density(flags), pressure=compile_pressure(flags), walls=compile_walls(flags),
-                  per_particle=per_particle, continuity=compile_continuity(flags),
+                  per_particle=compile_per_particle(flags), continuity=compile_continuity(flags),
                   density_gradient=compile_density_gradient(flags),
                   forces=compile_forces(flags),
                   interpolate=compile_interpolate(flags), shift_sums=compile_shift_sums(flags),
