@@ -93,6 +93,7 @@ class FastEngine:
         self._fused_list = -1    # the neighbour list (its rebuild count) those were taken over
         self.book = WorkBook(scene_work_terms(scene.effects, scene.walls is not None))  # the energy budget (sph/core/budget.py)
         self._cache: dict | None = None
+        self._rows: np.ndarray | None = None  # the forces pass's packed rows (_packed_rows)
         self.rebuilds = 0
         self.last_rho: np.ndarray | None = None  # density of the latest acceleration, in state order
 
@@ -177,7 +178,7 @@ class FastEngine:
         g = self._gravity(state.t)
         rho, p, v = self._densities(state, lst, g, summation)
         offsets, neighbours = lst.offsets, lst.neighbours
-        V, packed = np.empty(n), np.empty((n, self._row_width))  # packed: the forces pass's rows
+        V, packed = np.empty(n), self._packed_rows(n)
         passes.per_particle(state.x, v, state.m, rho, p, state.is_wall, V, packed)
         a = np.empty((n, dim))
         if flags.damping:
@@ -198,6 +199,14 @@ class FastEngine:
         if flags.walls:
             powers["walls"] = (wall_power, wall_drift)
         return rho, p, a, drho, powers, fused
+
+    def _packed_rows(self, n: int) -> np.ndarray:
+        """The forces pass's packed rows (fast/forces.py: row_columns), one array kept from evaluation to
+        evaluation: at N = 1e6 a new one (64 MB in 2-D) is fresh memory from the system each time, and
+        touching its pages had made the per-particle pass 26 ns of a 157 ns particle-step."""
+        if self._rows is None or len(self._rows) != n:
+            self._rows = np.empty((n, self._row_width))
+        return self._rows
 
     def _densities(self, state: State, lst: NeighbourList, g: np.ndarray, summation: np.ndarray | None = None):
         """Steps 1-2 of ``_rates``: rho (the state's with continuity density), p and the velocities the
