@@ -99,8 +99,8 @@ def viscosity_artificial(m_j, alpha, c0, h, eta2, rho_i, rho_j, r2, dW_r, v_ij, 
     Written without a branch: min(v_ij . x_ij, 0) makes a receding pair's term an exact zero. In a
     flowing state the sign is a coin toss per pair, and the mispredicted branch cost the force pass a
     third of its time (1e5 particles, random velocities: 172 -> 116 ns per particle, same bits).
-    mu_ij / rho_ij is one division, not two: the force pass 0.93-0.96 of its time (N = 1e5, every
-    remedy, medians of 11 interleaved calls)."""
+    mu_ij / rho_ij is one division, not two: the force pass 0.93-0.98 of its time (N = 1e5, every
+    remedy, medians of 21 interleaved calls)."""
     v_dot_x = min(v_ij[0] * x_ij[0] + v_ij[1] * x_ij[1] + v_ij[2] * x_ij[2], 0.0)
     pi_ij = -alpha * c0 * (h * v_dot_x) / ((r2 + eta2) * (0.5 * (rho_i + rho_j)))  # -alpha c0 mu_ij / rho_ij
     return -(m_j * pi_ij * dW_r)
@@ -118,10 +118,10 @@ def share_dot(s, u, DIM):
 
 
 # The forces pass reads a particle's values from one row of a packed array, not from six arrays: all of a
-# neighbour's values in one or two cache lines. The forces pass of the plain step at N = 1e5 and 1e6 ran in 0.80
-# of its time on the packed rows, 0.85-0.87 with the packing pass (docs/architecture.md, the fast engine's
-# performance notes). The columns, each present only where a term of the flags reads it: X and VEL (DIM each),
-# RHO, MASS, WALL (1.0 for a wall particle), P_RHO2 (p/rho^2: the monaghan pressure), VOLUME (m/rho), PRESSURE.
+# neighbour's values in one or two cache lines. With the packing, the plain step's per-particle and forces passes
+# at N = 1e5 take 0.81-0.92 of their time on six arrays (docs/architecture.md, the fast engine's performance
+# notes). The columns, each present only where a term of the flags reads it: X and VEL (DIM each), RHO, MASS,
+# WALL (1.0 for a wall particle), P_RHO2 (p/rho^2: the monaghan pressure), VOLUME (m/rho), PRESSURE.
 ROW_COLUMNS = ("X", "VEL", "RHO", "MASS", "WALL", "P_RHO2", "VOLUME", "PRESSURE")
 
 
@@ -180,15 +180,14 @@ def compile_forces(flags: Flags) -> Callable:
     LECTURE, PRESSURE, GRAVITY, VISCOSITY = flags.lecture, flags.pressure, flags.gravity, flags.viscosity
     DAMPING, CORRECTION, WALLS, SHIFT = flags.damping, flags.correction, flags.walls, flags.shifting
     DIFFUSION, GRADIENT, TERM = flags.diffusion, flags.gradient_at_forces, flags.term_at_forces
-    X, VEL, RHO, MASS, WALL, P_RHO2, VOLUME, PRESSURE_COL = row_columns(flags)[0]
+    _, VEL, RHO, MASS, WALL, P_RHO2, VOLUME, PRESSURE_COL = row_columns(flags)[0]  # X = 0: separation(P, ...)
 
     @loop(fastmath=FASTMATH)
     def forces(P, offsets, neighbours, box, g, params, a, shift_sums, rows, D):
         """a_i = gravity + pressure term + viscosity term for every fluid particle i, 0 for walls, from the
-        particles' packed rows P (``row_columns``: their velocities those the wall model gives the wall
-        particles); with CORRECTION the
-        pressure term along L_i gradW_ij, L_i = M_i^(-1) taken here (below). Returns the energy budget's
-        (sum_i m_i s_i . v_i, sum_i m_i s_i . a_i) over the fluid (sph/core/budget.py: power_sums) for
+        particles' packed rows P (``row_columns``; a wall's velocity is the one its model gives it); with
+        CORRECTION the pressure term along L_i gradW_ij, L_i = M_i^(-1) taken here (below). Returns the
+        energy budget's (sum_i m_i s_i . v_i, sum_i m_i s_i . a_i) over the fluid (sph/core/budget.py: power_sums) for
         the viscosity's share s_i of a_i and for the walls' own share of the pressure term (zeros for a
         term the scene lacks): summed here, the shares are never stored. With SHIFT, ``shift_sums`` the particle
         shift's sums at these positions (fast/shifting.py), which saves the shift its own pass; with
@@ -287,7 +286,8 @@ def compile_forces(flags: Flags) -> Callable:
                 elif VISCOSITY == MORRIS:
                     along_v = viscosity_morris(P[j, MASS], mu, rho_i, rho_j, r2, dW_r, eta2, v_ij)
                 elif VISCOSITY == ARTIFICIAL:
-                    c_v = viscosity_artificial(P[j, MASS], alpha, c0, h, eta2, rho_i, rho_j, r2, dW_r, v_ij, (d0, d1, d2))
+                    c_v = viscosity_artificial(P[j, MASS], alpha, c0, h, eta2, rho_i, rho_j, r2, dW_r, v_ij,
+                                               (d0, d1, d2))
                     coef += c_v
                     s0 += c_v * d0
                     s1 += c_v * d1
