@@ -140,12 +140,6 @@ def row_columns(flags: Flags) -> tuple[tuple[int, ...], int]:
     return tuple(starts), width
 
 
-@numba.njit(cache=True, inline="always")
-def row_vector(P, i, col, DIM):
-    """Columns col .. col + DIM - 1 of row i as three components, zeros beyond DIM."""
-    return P[i, col], P[i, col + 1] if DIM > 1 else 0.0, P[i, col + 2] if DIM > 2 else 0.0
-
-
 def compile_per_particle(flags: Flags) -> Callable:
     """The pass that packs each particle's row for the forces pass, for one set of flags."""
     DIM = flags.dim
@@ -244,7 +238,7 @@ def compile_forces(flags: Flags) -> Callable:
                 continue
             rho_i = P[i, RHO]
             V_i = P[i, VOLUME] if VOLUME >= 0 else 0.0  # read by the terms that have the column
-            v_i = row_vector(P, i, VEL, DIM)
+            v_i = components(P, i, DIM, VEL)
             for t in range(offsets[i], offsets[i + 1]):
                 j = neighbours[t]
                 d0, d1, d2, r2 = separation(P, i, j, box, DIM, PX, PY, PZ)
@@ -253,7 +247,7 @@ def compile_forces(flags: Flags) -> Callable:
                 w, dw_q, d2w = shape(math.sqrt(r2) / h, KERNEL, DIM)
                 dW_r = dw_q * grad_norm  # W'(r)/r
                 rho_j = P[j, RHO]
-                v_j = row_vector(P, j, VEL, DIM)
+                v_j = components(P, j, DIM, VEL)
                 v_ij = (v_i[0] - v_j[0], v_i[1] - v_j[1], v_i[2] - v_j[2])
                 coef = 0.0  # a_i += coef x_ij: the terms along gradW_ij
                 along_v = (0.0, 0.0, 0.0)  # a_i += along_v: the terms along the velocities

@@ -31,6 +31,7 @@ def separation(x, i, j, box, dim, px, py, pz):
 
 
 @numba.njit(cache=True, inline="always")
-def components(u, i, dim):
-    """Row i of an (N, dim) array as three components, zeros beyond dim (the loops' 3-vectors)."""
-    return u[i, 0], u[i, 1] if dim > 1 else 0.0, u[i, 2] if dim > 2 else 0.0
+def components(u, i, dim, col=0):
+    """Row i of an (N, dim) array as three components, zeros beyond dim (the loops' 3-vectors); or
+    columns col .. col + dim - 1 of a wider row (the forces pass's packed rows)."""
+    return u[i, col], u[i, col + 1] if dim > 1 else 0.0, u[i, col + 2] if dim > 2 else 0.0
