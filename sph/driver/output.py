@@ -181,13 +181,13 @@ def write_pvd(path: str | Path, entries: list[tuple[float, str]]) -> None:
 
 
 class Writer:
-    """A run's output files written on a thread of their own while the run steps on: the durable write
-    (the fsync alone about 1 ms an output) overlaps the next steps, whose compiled loops release the
-    GIL. One job at a time, in order: ``submit`` first waits for the job before it, so at most one
-    output's arrays are held. A job's error (a full disk) is raised by the next ``submit`` or ``wait``,
-    in the run's thread, as if the write had been made there; the driver waits before a checkpoint and
-    before the report, so a checkpoint never names an output that is not on the disk, and on any other
-    way out of the run (``join_quietly``), so that no write outlives it.
+    """A run's outputs and checkpoints worked out and written on a thread of their own while the run steps
+    on: the diagnostics and the durable write (the fsync alone about 1 ms an output) overlap the next
+    steps, whose compiled loops release the GIL. One job at a time, in order: ``submit`` first waits for
+    the job before it, so at most one output's arrays are held, and a checkpoint, itself a job, is
+    written after every output it names. A job's error (a full disk) is raised by the next ``submit`` or
+    ``wait``, in the run's thread, as if the write had been made there; the driver waits before its
+    report and on any other way out of the run (``join_quietly``), so that no write outlives it.
 
     The thread serves every output of the run and ends with ``close`` (``join_quietly`` closes too): a
     thread started per output cost the run 0.3 ms an output to start, a point of the driver's share on

@@ -106,8 +106,8 @@ class Probes:
             self.next[k] += probe.every * max(1, math.floor((state.t - self.next[k]) / probe.every + 1 + 1e-9))
 
     def state(self) -> dict:
-        """What a checkpoint keeps (JSON)."""
-        return {"next": self.next, "samples": self.samples}
+        """What a checkpoint keeps (JSON), as it is now (the series go on growing)."""
+        return {"next": list(self.next), "samples": self.copy_samples()}
 
     def restore(self, data: dict) -> None:
         """Take back what ``state`` gave; ValueError if it does not fit the scene's probes."""

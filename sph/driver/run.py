@@ -222,41 +222,55 @@ class Run:
         self.writer = Writer()                # the run folder's outputs, written beside the steps
 
     def record(self) -> None:
-        """Diagnostics (and a snapshot) at the current state."""
+        """An output at the current state: its densities and snapshot are taken now (the state moves on);
+        its diagnostics, and its files when the run has a folder, are worked out from the snapshot on the
+        writer's thread while the next steps run (below the engine's parallel size its loops leave that
+        core idle: 1.3-2.3 points of the hydrostatic column's driver share). The record is in ``records``
+        at once with its t and step and is filled in by that job; whatever reads the records (a
+        checkpoint's job, the report, the result) comes after it."""
         scene, state = self.scene, self.state
         rho, p, fill = self.eng.densities(state)  # not the forces: no diagnostic reads them
-        rec = diagnostics(scene, state, rho, p, fill)
-        rec.update(energy_budget(rec, self.records[0] if self.records else rec, self.eng.book.work))
-        hydro = hydrostatic_check(scene, state, p) if scene.output.hydrostatic_check else None
-        if hydro is not None:
-            rec.update({f"hydrostatic_{k}": v for k, v in hydro.items()})
-        self.records.append(rec)
-        snap = snapshot(state, rho, p)
+        order = np.argsort(state.id, kind="stable")
+        snap, fill = snapshot(state, rho, p, order), fill.take(order)
         if self.keep_snapshots:
             self.snapshots.append(snap)
         else:  # only the latest (for the report's pictures)
             self.snapshots = [snap]
-        if self.folder is not None:  # what the files hold is taken now; the writing overlaps the next steps
+        rec = {"t": float(state.t), "step": int(state.step)}
+        first = self.records[0] if self.records else rec
+        self.records.append(rec)
+        work = dict(self.eng.book.work)
+        files = None
+        if self.folder is not None:  # what the files hold is taken now
             folder, formats, times = self.folder, scene.output.formats, [r["t"] for r in self.records]
             files = snapshot_files(folder, scene, self.eng, state, snap, len(self.records) - 1)
             samples = self.probes.copy_samples()
 
-            def job() -> None:
+        def job() -> None:
+            rec.update(output_figures(scene, snap, fill, first, work))
+            if files is not None:
                 files()
                 write_collections(folder, formats, times)
                 self.probes.write(folder, samples)
-            self.writer.submit(job, state.step)
+        self.writer.submit(job, state.step)
 
     def checkpoint(self) -> None:
-        self.writer.wait()  # every output the checkpoint's records name is on the disk first
+        """A checkpoint of the run as it is now. What it holds is copied now; it is written on the writer's
+        thread after every output before it (so it never names an output, or a record, not yet worked
+        out), and ``checkpointed`` names it once it is on the disk."""
+        folder, state, step = self.folder, self.state.copy(), self.state.step
+        engine_data = {k: v.copy() for k, v in self.eng.checkpoint_data().items()}
         driver = {"engine": self.engine, "next_output": self.next_output, "dt_first": self.dt_first,
-                  "wall_time": self.wall_before + time.perf_counter() - self.start, "records": self.records,
+                  "wall_time": self.wall_before + time.perf_counter() - self.start, "records": list(self.records),
                   "engine_time": self.engine_time, "first_steps": self.first_before + self.first_step}
         if self.probes:
             driver["probes"] = self.probes.state()
         driver["work"] = self.eng.book.state().tolist()  # the energy budget (JSON floats round-trip exactly)
-        save_checkpoint(self.folder, self.state, self.eng.checkpoint_data(), driver)
-        self.checkpointed = self.state.step
+
+        def job() -> None:
+            save_checkpoint(folder, state, engine_data, driver)
+            self.checkpointed = step
+        self.writer.submit(job, step)
 
     def advance(self, progress: bool) -> RunResult:
         """Step to t_end under the watchdog; checkpoint; stop cleanly on a signal or a write error."""
@@ -358,8 +372,8 @@ class Run:
 
     def discard_if_empty(self) -> str:
         """Remove a run folder that holds no checkpoint (nothing to resume); say what is left."""
+        self.writer.join_quietly()  # a checkpoint being written counts; a write still running would make the folder again
         if self.folder is not None and self.checkpointed is None:
-            self.writer.join_quietly()  # a write still running would make the folder again
             shutil.rmtree(self.folder, ignore_errors=True)
             return f"no checkpoint had been written yet, so the run folder {self.folder} was removed"
         return self.last_checkpoint()
@@ -420,12 +434,27 @@ def land_on(dt: float, gap: float) -> float:
     return gap / math.ceil(gap / dt - 1e-9)
 
 
-def snapshot(state: State, rho: np.ndarray, p: np.ndarray) -> Snapshot:
-    """The state with its density and pressure as a Snapshot, ordered by particle id."""
-    order = np.argsort(state.id, kind="stable")  # take() makes the copies (row masks and indexing cost more)
+def snapshot(state: State, rho: np.ndarray, p: np.ndarray, order: np.ndarray | None = None) -> Snapshot:
+    """The state with its density and pressure as a Snapshot, ordered by particle id (``order``: the
+    state's argsort by id, if already at hand)."""
+    if order is None:
+        order = np.argsort(state.id, kind="stable")  # take() makes the copies (row masks and indexing cost more)
     return Snapshot(t=state.t, step=state.step, id=state.id.take(order), x=state.x.take(order, axis=0),
                     v=state.v.take(order, axis=0), m=state.m.take(order), rho=rho.take(order),
                     p=p.take(order), is_wall=state.is_wall.take(order))
+
+
+def output_figures(scene: Scene, snap: Snapshot, fill: np.ndarray, first: dict, work: dict[str, float]) -> dict:
+    """An output's record from its snapshot (``fill`` in id order like it): the diagnostics, the energy
+    budget against the run's ``first`` record with the ``work`` booked so far, and with
+    ``output.hydrostatic_check`` the hydrostatic figures."""
+    state = State(x=snap.x, v=snap.v, m=snap.m, is_wall=snap.is_wall, id=snap.id, t=snap.t, step=snap.step)
+    rec = diagnostics(scene, state, snap.rho, snap.p, fill)
+    rec.update(energy_budget(rec, first if "total_energy" in first else rec, work))
+    hydro = hydrostatic_check(scene, state, snap.p) if scene.output.hydrostatic_check else None
+    if hydro is not None:
+        rec.update({f"hydrostatic_{k}": v for k, v in hydro.items()})
+    return rec
 
 
 def settled_average(records: list[dict], t_end: float) -> dict[str, float]:
