@@ -116,6 +116,28 @@ def test_resume_after_a_crash_continues_from_the_last_periodic_checkpoint(tmp_pa
     assert_same_runs(straight, resume(folder))
 
 
+def test_outputs_and_checkpoints_written_on_a_slow_disk_hold_the_run_as_it_was(tmp_path: Path, monkeypatch) -> None:
+    """The writer's thread works out the outputs' figures and writes the checkpoints while the steps go
+    on: on a slow disk (each checkpoint and each output's figures held up past the next steps) the
+    checkpoint still holds the run as it was when it was taken, and its resume equals an unbroken run."""
+    s = scene(**{"output.checkpoint_every": 30})
+    straight = simulate(s, engine="fast", out=tmp_path / "a")
+    save, figures = sph.driver.run.save_checkpoint, sph.driver.run.output_figures
+
+    def slow(function, *args):
+        time.sleep(0.1)
+        return function(*args)
+    monkeypatch.setattr(sph.driver.run, "save_checkpoint", functools.partial(slow, save))
+    monkeypatch.setattr(sph.driver.run, "output_figures", functools.partial(slow, figures))
+    interrupt_at(monkeypatch, 63, how="crash")
+    with pytest.raises(SystemExit):
+        simulate(s, engine="fast", out=tmp_path / "b")
+    folder = next((tmp_path / "b").iterdir())
+    assert load_checkpoint(folder).state.step == 60
+    monkeypatch.undo()
+    assert_same_runs(straight, resume(folder))
+
+
 def test_resume_can_extend_a_finished_run(tmp_path: Path) -> None:
     s = scene()
     longer = simulate(scene(**{"scene.t_end": 0.15}), engine="fast", out=tmp_path / "a")
