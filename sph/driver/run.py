@@ -372,7 +372,7 @@ class Run:
 
     def discard_if_empty(self) -> str:
         """Remove a run folder that holds no checkpoint (nothing to resume); say what is left."""
-        self.writer.join_quietly()  # a checkpoint being written counts; a write still running would make the folder again
+        self.writer.join_quietly()  # a checkpoint being written counts; a write running would make the folder again
         if self.folder is not None and self.checkpointed is None:
             shutil.rmtree(self.folder, ignore_errors=True)
             return f"no checkpoint had been written yet, so the run folder {self.folder} was removed"
