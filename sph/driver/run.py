@@ -237,7 +237,7 @@ class Run:
         else:  # only the latest (for the report's pictures)
             self.snapshots = [snap]
         rec = {"t": float(state.t), "step": int(state.step)}
-        first = self.records[0] if self.records else rec
+        first = self.records[0] if self.records else None  # None: this is the run's first record
         self.records.append(rec)
         work = dict(self.eng.book.work)
         files = None
@@ -434,23 +434,22 @@ def land_on(dt: float, gap: float) -> float:
     return gap / math.ceil(gap / dt - 1e-9)
 
 
-def snapshot(state: State, rho: np.ndarray, p: np.ndarray, order: np.ndarray | None = None) -> Snapshot:
+def snapshot(state: State, rho: np.ndarray, p: np.ndarray, order: np.ndarray) -> Snapshot:
     """The state with its density and pressure as a Snapshot, ordered by particle id (``order``: the
-    state's argsort by id, if already at hand)."""
-    if order is None:
-        order = np.argsort(state.id, kind="stable")  # take() makes the copies (row masks and indexing cost more)
+    state's argsort by id). take() makes the copies (row masks and indexing cost more)."""
     return Snapshot(t=state.t, step=state.step, id=state.id.take(order), x=state.x.take(order, axis=0),
                     v=state.v.take(order, axis=0), m=state.m.take(order), rho=rho.take(order),
                     p=p.take(order), is_wall=state.is_wall.take(order))
 
 
-def output_figures(scene: Scene, snap: Snapshot, fill: np.ndarray, first: dict, work: dict[str, float]) -> dict:
+def output_figures(scene: Scene, snap: Snapshot, fill: np.ndarray, first: dict | None,
+                   work: dict[str, float]) -> dict:
     """An output's record from its snapshot (``fill`` in id order like it): the diagnostics, the energy
-    budget against the run's ``first`` record with the ``work`` booked so far, and with
-    ``output.hydrostatic_check`` the hydrostatic figures."""
+    budget against the run's ``first`` record (None: this is the first) with the ``work`` booked so far,
+    and with ``output.hydrostatic_check`` the hydrostatic figures."""
     state = State(x=snap.x, v=snap.v, m=snap.m, is_wall=snap.is_wall, id=snap.id, t=snap.t, step=snap.step)
     rec = diagnostics(scene, state, snap.rho, snap.p, fill)
-    rec.update(energy_budget(rec, first if "total_energy" in first else rec, work))
+    rec.update(energy_budget(rec, rec if first is None else first, work))
     hydro = hydrostatic_check(scene, state, snap.p) if scene.output.hydrostatic_check else None
     if hydro is not None:
         rec.update({f"hydrostatic_{k}": v for k, v in hydro.items()})
