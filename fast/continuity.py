@@ -12,7 +12,7 @@ import numba
 from numba import prange
 
 from sph.fast.correction import RHO, VOLUME, row_gradient
-from sph.fast.eos import tait_density_step, tait_pressure
+from sph.fast.eos import hydrostatic_coefficients, hydrostatic_density_step, tait_pressure
 from sph.fast.flags import ANTUONO, FASTMATH, MOLTENI, Flags
 from sph.fast.geometry import components, separation
 from sph.fast.jit import loop
@@ -38,19 +38,20 @@ def difference_molteni(rho_i, rho_j):
 
 
 @numba.njit(cache=True, inline="always")
-def difference_fourtakas(rho_i, rho_j, g_dot_x, rho0, k, inv_gamma):
+def difference_fourtakas(rho_i, rho_j, g_dot_x, c, TERMS, rho0, k, inv_gamma):
     """Molteni's difference less rho^H_ij = rho0 ((1 + rho0 (-g . x_ij)/k)^(1/gamma) - 1), its hydrostatic
-    part (Fourtakas et al. 2019, eqs. 15-17)."""
-    return rho_j - rho_i - rho0 * tait_density_step(rho0 * -g_dot_x / k, inv_gamma)
+    part (Fourtakas et al. 2019, eqs. 15-17), by fast/eos.py's series c of TERMS terms (or its closed form)."""
+    return rho_j - rho_i - hydrostatic_density_step(-g_dot_x, c, TERMS, rho0, k, inv_gamma)
 
 
 @numba.njit(cache=True, inline="always")
-def difference_velocity_free(DIFFUSION, rho_i, rho_j, d0, d1, d2, g, rho0, k, inv_gamma):
-    """Molteni's or Fourtakas's difference (DIFFUSION, a compile-time code), the two that need only
-    positions and densities: the continuity pass takes it, or the forces pass for the Euler schemes."""
+def difference_velocity_free(DIFFUSION, TERMS, rho_i, rho_j, d0, d1, d2, g, c, rho0, k, inv_gamma):
+    """Molteni's or Fourtakas's difference (DIFFUSION, a compile-time code; TERMS and c: Fourtakas's
+    series), the two that need only positions and densities: the continuity pass takes it, or the
+    forces pass for the Euler schemes."""
     if DIFFUSION == MOLTENI:
         return difference_molteni(rho_i, rho_j)
-    return difference_fourtakas(rho_i, rho_j, g[0] * d0 + g[1] * d1 + g[2] * d2, rho0, k, inv_gamma)
+    return difference_fourtakas(rho_i, rho_j, g[0] * d0 + g[1] * d1 + g[2] * d2, c, TERMS, rho0, k, inv_gamma)
 
 
 @numba.njit(cache=True, inline="always")
@@ -64,7 +65,7 @@ def compile_continuity(flags: Flags) -> Callable:
     """The continuity pass for one set of flags."""
     KERNEL, DIM = flags.kernel, flags.dim
     PX, PY, PZ = flags.periodic
-    DIFFUSION, ADAMI, CLAMP = flags.diffusion, flags.adami, flags.clamp
+    DIFFUSION, ADAMI, CLAMP, TERMS = flags.diffusion, flags.adami, flags.clamp, flags.hydrostatic_terms
     GIVEN = flags.term_at_forces  # D_i taken by the forces pass
     SUMS_D = DIFFUSION != 0 and not GIVEN  # this pass sums the diffusion
     SYMMETRIC = pair_symmetric(flags.periodic)
@@ -92,6 +93,7 @@ def compile_continuity(flags: Flags) -> Callable:
         grad_norm = norm / (h * h)  # W'/r = C_d / h^(d+2) * (w'/q)
         scale = DIFFUSION_SCALE * params.delta * h * params.c0
         rho0, k, inv_gamma = params.rho0, params.k, 1.0 / params.gamma
+        series = hydrostatic_coefficients(rho0, k, inv_gamma)  # Fourtakas's series
         gamma, background = params.gamma, params.background
         for i in prange(len(m)):  # the sums, added to from both sides of a pair
             drho[i] = 0.0
@@ -129,12 +131,12 @@ def compile_continuity(flags: Flags) -> Callable:
                             if SYMMETRIC:  # a wall j's sum is dropped below
                                 D[j] -= flux * V_fluid_i
                         elif SUMS_D and fluid_i and not is_wall[j]:
-                            difference = difference_velocity_free(DIFFUSION, rho_i, rho[j], d0, d1, d2, g, rho0, k,
-                                                                  inv_gamma)
+                            difference = difference_velocity_free(DIFFUSION, TERMS, rho_i, rho[j], d0, d1, d2, g,
+                                                                  series, rho0, k, inv_gamma)
                             diffusion += difference * (dW_r * V[j])
                             if SYMMETRIC:
-                                D[j] += difference_velocity_free(DIFFUSION, rho[j], rho_i, -d0, -d1, -d2, g, rho0, k,
-                                                                 inv_gamma) * (dW_r * V[i])
+                                D[j] += difference_velocity_free(DIFFUSION, TERMS, rho[j], rho_i, -d0, -d1, -d2, g,
+                                                                 series, rho0, k, inv_gamma) * (dW_r * V[i])
                     drho[i] += rate
                     if SUMS_D and fluid_i:
                         D[i] += diffusion

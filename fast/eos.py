@@ -9,7 +9,7 @@ from typing import Callable
 import numba
 from numba import prange
 
-from sph.fast.flags import Flags
+from sph.fast.flags import SERIES_TERMS, Flags
 from sph.fast.jit import loop
 
 
@@ -32,27 +32,32 @@ def tait_density(p, rho0, k, gamma, background):
 
 
 @numba.njit(cache=True, inline="always")
-def binomial_series(u, a, terms):
-    """(1 + u)^a - 1 = a u (1 + (a-1)/2 u (1 + (a-2)/3 u (...))) to u^terms, in Horner form."""
-    s = 1.0
-    for n in range(terms - 1, 0, -1):  # (a - n)/(n + 1): the ratio of the terms in u^(n+1) and u^n
-        s = 1.0 + (a - n) / (n + 1) * u * s
-    return a * u * s
+def hydrostatic_coefficients(rho0, k, inv_gamma):
+    """c_n = rho0 binom(1/gamma, n) (rho0 / k)^n, n = 1..SERIES_TERMS: rho^H(z) = sum_n c_n z^n, once per pass."""
+    c = [0.0] * SERIES_TERMS
+    term, ratio = rho0, rho0 / k if k > 0.0 else 0.0  # k = 0: a scene without pressure, no series read
+    for n in range(SERIES_TERMS):  # binom(a, n+1) = binom(a, n) (a - n) / (n + 1)
+        term *= (inv_gamma - n) / (n + 1) * ratio
+        c[n] = term
+    return (c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7])
+
+
+assert SERIES_TERMS == 8, "hydrostatic_coefficients returns eight coefficients"
 
 
 @numba.njit(cache=True, inline="always")
-def tait_density_step(u, inv_gamma):
-    """(1 + u)^(1/gamma) - 1, the relative density step of the Tait column across a pressure step
-    u k, without the cancellation and the pow of the direct form: the binomial series to u^4 for
-    |u| < 1e-4 and to u^8 for |u| < 1e-2 (either remainder below 1e-16 of the result), otherwise
-    expm1(log1p(u)/gamma). Between neighbours u = rho0 g dz / k is 1e-5 to 1e-3, so the pair loop
-    never calls a transcendental function (the pow cost Fourtakas's diffusion more than the rest of
-    its pass)."""
-    if abs(u) < 1e-4:
-        return binomial_series(u, inv_gamma, 4)
-    if abs(u) < 1e-2:
-        return binomial_series(u, inv_gamma, 8)
-    return math.expm1(math.log1p(u) * inv_gamma)
+def hydrostatic_density_step(z, c, TERMS, rho0, k, inv_gamma):
+    """rho^H(z) = rho0 ((1 + rho0 z / k)^(1/gamma) - 1) without the cancellation of the bracket as written:
+    the series z (c_1 + z (c_2 + ...)) to TERMS terms in Horner form (c: ``hydrostatic_coefficients``),
+    or with TERMS = 0 rho0 expm1(log1p(rho0 z / k) / gamma). TERMS is a compile-time constant of the pass
+    (fast/flags.py: hydrostatic_terms): no branch per pair, and no call, whose saved registers had cost
+    Fourtakas's forces pass 8 %."""
+    if TERMS == 0:
+        return rho0 * math.expm1(math.log1p(rho0 * z / k) * inv_gamma)
+    s = c[TERMS - 1]
+    for n in range(TERMS - 2, -1, -1):
+        s = c[n] + z * s
+    return z * s
 
 
 def compile_pressure(flags: Flags) -> Callable:

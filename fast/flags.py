@@ -3,11 +3,13 @@
 
 One compilation per distinct ``Flags`` value: every flag is a closure constant of the passes, so
 Numba/LLVM remove the branches of effects the scene does not name. ``Params`` travels by value (a
-tuple of floats), so changing dx or c0 does not recompile.
+tuple of floats), so changing dx or c0 does not recompile (unless it moves Fourtakas's hydrostatic
+series to another length: ``hydrostatic_terms``).
 """
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 from sph.core import registry
@@ -19,6 +21,21 @@ from sph.fast.kernels import CODES, shape
 # finite inputs (the run driver checks finiteness outside these loops). No "reassoc": the sums keep
 # the order written, so the cross-check with the reference stays near 1e-15.
 FASTMATH = {"contract", "arcp", "nsz", "nnan", "ninf"}
+
+# Fourtakas's hydrostatic density step rho^H(z) = rho0 ((1 + rho0 z / k)^(1/gamma) - 1), z = -g . x_ij, is
+# taken in the pair loops as its binomial series in z (fast/eos.py: hydrostatic_density_step) to a number
+# of terms fixed at compile time: neighbours are at most a support apart, so |u| = rho0 |z| / k has a bound
+# (``hydrostatic_reach``). For 1 <= gamma <= 10 the term in u^(n+1) is at most u^n / (n+1) of the first,
+# and the terms fall by u or faster.
+SERIES_REACH = {4: 1e-4, 6: 2e-3, 8: 1e-2}  # terms -> the |u| below which their remainder is under 1e-16 of the step
+SERIES_TERMS = max(SERIES_REACH)  # the longest series; beyond its reach the closed form expm1(log1p(u) / gamma)
+
+
+def hydrostatic_terms(u_max: float) -> int:
+    """The fewest series terms of SERIES_REACH whose remainder stays below 1e-16 of rho^H for every
+    |u| <= u_max, or 0 (the closed form) beyond the longest series' reach."""
+    return next((terms for terms, reach in SERIES_REACH.items() if u_max < reach), 0)
+
 
 # Viscosity models as integer codes, in the registry's order; 0 = the scene names no viscosity.
 NO_VISCOSITY = 0
@@ -49,6 +66,8 @@ class Flags(NamedTuple):
     diffusion_at_forces: bool  # the density diffusion's velocity-free part taken by the forces pass (Antuono's
                                # gradients, Molteni's or Fourtakas's whole term): the Euler schemes take the density
                                # rate at the forces' positions and densities
+    hydrostatic_terms: int = 0  # Fourtakas's hydrostatic density step: its series terms, 0 the closed form
+                                # (0 for every other scene)
 
     @property
     def gradient_at_forces(self) -> bool:
@@ -82,6 +101,7 @@ def flags_for(scene: Scene) -> Flags:
     """The compile-time choices of a scene."""
     effects, pressure, viscosity = scene.effects, scene.effects.pressure, scene.effects.viscosity
     diffusion = effects.density_diffusion
+    fourtakas = diffusion is not None and diffusion.model == "fourtakas"
     periodic = tuple(bool(p) for p in scene.periodic) + (False,) * (3 - scene.dim)
     return Flags(kernel=CODES[scene.discretisation.kernel], dim=scene.dim, periodic=periodic,
                  lecture=scene.discretisation.formulation == "lecture", pressure=pressure is not None,
@@ -97,7 +117,15 @@ def flags_for(scene: Scene) -> Flags:
                  walls=scene.walls is not None and pressure is not None,
                  # the integrators whose density rate is at the forces' positions; any other keeps the
                  # diffusion in the continuity pass (and Antuono's gradients in their own)
-                 diffusion_at_forces=diffusion is not None and scene.time.integrator in RATE_AT_FORCES)
+                 diffusion_at_forces=diffusion is not None and scene.time.integrator in RATE_AT_FORCES,
+                 hydrostatic_terms=hydrostatic_terms(hydrostatic_reach(scene)) if fourtakas else 0)
+
+
+def hydrostatic_reach(scene: Scene) -> float:
+    """The largest |u| = rho0 |g . x_ij| / k of Fourtakas's hydrostatic step between neighbours: rho0 |g|
+    support / k (the gravity ramp only lowers g)."""
+    g = math.hypot(*scene.effects.gravity.g) if scene.effects.gravity else 0.0
+    return scene.fluid.rho0 * g * scene.discretisation.support / scene.k
 
 
 def params_for(scene: Scene) -> Params:

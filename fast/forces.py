@@ -20,6 +20,7 @@ from numba import prange
 
 from sph.fast.continuity import DIFFUSION_SCALE, difference_velocity_free
 from sph.fast.correction import apply, gradient_pair, inverse, moments_pair, write_row
+from sph.fast.eos import hydrostatic_coefficients
 from sph.fast.flags import ARTIFICIAL, FASTMATH, LAPLACIAN, MORRIS, Flags
 from sph.fast.geometry import components, separation
 from sph.fast.jit import loop
@@ -174,6 +175,7 @@ def compile_forces(flags: Flags) -> Callable:
     LECTURE, PRESSURE, GRAVITY, VISCOSITY = flags.lecture, flags.pressure, flags.gravity, flags.viscosity
     DAMPING, CORRECTION, WALLS, SHIFT = flags.damping, flags.correction, flags.walls, flags.shifting
     DIFFUSION, GRADIENT, TERM = flags.diffusion, flags.gradient_at_forces, flags.term_at_forces
+    TERMS = flags.hydrostatic_terms  # Fourtakas's series (fast/eos.py)
     _, VEL, RHO, MASS, WALL, P_RHO2, VOLUME, PRESSURE_COL = row_columns(flags)[0]  # X = 0: separation(P, ...)
 
     @loop(fastmath=FASTMATH)
@@ -200,6 +202,7 @@ def compile_forces(flags: Flags) -> Callable:
         w_self = shape(0.0, KERNEL, DIM)[0] * norm
         scale = DIFFUSION_SCALE * params.delta * h * c0  # the diffusion's -2 delta h c0 (fast/continuity.py)
         rho0, k, inv_gamma = params.rho0, params.k, 1.0 / params.gamma
+        series = hydrostatic_coefficients(rho0, k, inv_gamma)
         visc_power = 0.0  # the budget's sums (prange reductions)
         visc_drift = 0.0
         wall_power = 0.0
@@ -307,8 +310,8 @@ def compile_forces(flags: Flags) -> Callable:
                     M_f = moments_pair(M_f, dW_V, d0, d1, d2)
                     g_f = gradient_pair(g_f, rho_j - rho_i, dW_V, d0, d1, d2)
                 if TERM and P[j, WALL] == 0.0:
-                    diffusion += difference_velocity_free(DIFFUSION, rho_i, rho_j, d0, d1, d2, g, rho0, k,
-                                                          inv_gamma) * (dW_r * P[j, VOLUME])
+                    diffusion += difference_velocity_free(DIFFUSION, TERMS, rho_i, rho_j, d0, d1, d2, g, series, rho0,
+                                                          k, inv_gamma) * (dW_r * P[j, VOLUME])
             if CORRECTION:
                 L_i = inverse(M_c[0], M_c[1], M_c[2], M_c[3], M_c[4], M_c[5], DIM)
                 c_0, c_1, c_2 = apply(L_i, (b0, b1, b2))

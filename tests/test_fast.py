@@ -422,10 +422,14 @@ def test_the_pair_symmetric_continuity_pass_is_the_gathered_one(diffusion, adami
     from sph.fast.correction import RHO, row_width
     from sph.fast.flags import DIFFUSION_CODES
     from sph.fast.eos import tait_pressure
+    from sph.fast.flags import hydrostatic_terms
     flags, params, x, grid, lst, f = _pair_pass_setup()
     given = diffusion == "given"
     flags = flags._replace(diffusion=DIFFUSION_CODES["molteni" if given else diffusion], diffusion_at_forces=given,
                            adami=adami, clamp=True)
+    if diffusion == "fourtakas":  # the series its scene would compile (fast/flags.py: hydrostatic_reach)
+        flags = flags._replace(hydrostatic_terms=hydrostatic_terms(params.rho0 * 9.81 * 2 * params.h / params.k))
+        assert flags.hydrostatic_terms > 0
     assert flags.term_at_forces == given
     n, rng = len(x), np.random.default_rng(9)
     D_given = np.where(f["is_wall"], 0.0, rng.normal(size=n))  # the forces pass's D_i: 0 for walls
@@ -551,19 +555,29 @@ def test_the_shifts_velocity_scale_is_the_states_max_fluid_speed(n):
     assert max_fluid_speed(np.zeros((0, 2)), np.zeros(0, dtype=bool)) == 0.0
 
 
-@given(u=st.floats(-0.05, 0.05).filter(lambda u: u == 0 or abs(u) > 1e-12), gamma=st.sampled_from([1.0, 3.0, 7.0]))
+@given(u=st.floats(-0.05, 0.05).filter(lambda u: u == 0 or abs(u) > 1e-12),
+       gamma=st.sampled_from([1.0, 3.0, 7.0, 10.0]))
 @settings(max_examples=300, deadline=None)
-def test_tait_density_step_is_exact_to_round_off(u: float, gamma: float) -> None:
-    """(1 + u)^(1/gamma) - 1 through the series (|u| < 1e-2) or expm1/log1p, against 60 digits
-    (enough for u down to 1e-12: 1 + u keeps 48 of them)."""
+def test_hydrostatic_density_step_is_exact_to_round_off(u: float, gamma: float) -> None:
+    """rho^H = rho0 ((1 + u)^(1/gamma) - 1), u = rho0 z / k, by every series whose reach holds |u| (the one
+    hydrostatic_terms picks among them) and by the closed form, against 60 digits (enough for u down
+    to 1e-12: 1 + u keeps 48 of them)."""
     from decimal import Decimal, localcontext
 
-    from sph.fast.eos import tait_density_step
+    from sph.fast.eos import hydrostatic_coefficients, hydrostatic_density_step
+    from sph.fast.flags import SERIES_REACH, hydrostatic_terms
+    rho0, k = 1000.0, 2.24e6
+    z = u * k / rho0
     with localcontext() as ctx:
         ctx.prec = 60
-        exact = float(((1 + Decimal(u)).ln() / Decimal(gamma)).exp() - 1)
-    got = tait_density_step(u, 1.0 / gamma)
-    assert abs(got - exact) <= 2e-15 * abs(exact) + 1e-300
+        step = ((1 + Decimal(rho0) * Decimal(z) / Decimal(k)).ln() / Decimal(gamma)).exp() - 1
+        exact = float(Decimal(rho0) * step)
+    c = hydrostatic_coefficients(rho0, k, 1.0 / gamma)
+    series = [terms for terms, reach in SERIES_REACH.items() if abs(u) < reach]
+    assert hydrostatic_terms(abs(u)) == (min(series) if series else 0)
+    for terms in series + [0]:
+        got = hydrostatic_density_step(z, c, terms, rho0, k, 1.0 / gamma)
+        assert abs(got - exact) <= 2e-15 * abs(exact) + 1e-300, terms
 
 
 @pytest.mark.parametrize("engine", ["fast", "reference"])
