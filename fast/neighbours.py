@@ -96,7 +96,7 @@ class NeighbourList(NamedTuple):
     those above i from ``upper[i]``; ``chunks`` the bounds of the pair-symmetric passes' particle ranges
     (equal blocks on a periodic axis, where those passes gather)."""
     offsets: np.ndarray     # (N + 1,) int64
-    neighbours: np.ndarray  # (pairs,) int32
+    neighbours: np.ndarray  # (pairs,) uint32: an unsigned index needs no wraparound test (build_list)
     upper: np.ndarray       # (N,) int64
     chunks: np.ndarray      # (chunks + 1,) int64: chunk k is particles chunks[k] to chunks[k+1] - 1
 
@@ -151,7 +151,9 @@ def build_list(x, cell, start, grid, reach: float, dim: int, periodic: tuple[boo
     offsets = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(counts, out=offsets[1:])
     upper = offsets[:-1] + below
-    neighbours = np.empty(offsets[-1], dtype=np.int32)
+    # Unsigned, so that a pass's loads x[j], m[j], ... carry no test for a negative index (Numba's wraparound):
+    # the continuity pass at N = 1e5 0.85 of its time, the walls' 0.90, the same bits (docs/architecture.md).
+    neighbours = np.empty(offsets[-1], dtype=np.uint32)
     highest = np.empty(n, dtype=np.int64)
     fill(x, cell, start, grid.count, grid.periodic, grid.box, reach2, offsets, upper, neighbours, highest)
     if pair_symmetric(periodic):
