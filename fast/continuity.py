@@ -14,7 +14,7 @@ from numba import prange
 from sph.fast.correction import RHO, VOLUME, row_gradient
 from sph.fast.eos import hydrostatic_coefficients, hydrostatic_density_step, tait_pressure
 from sph.fast.flags import ANTUONO, FASTMATH, MOLTENI, Flags
-from sph.fast.geometry import components, separation
+from sph.fast.geometry import components, separation, unsigned
 from sph.fast.jit import loop
 from sph.fast.kernels import shape
 from sph.fast.neighbours import chunks_of_colour, colours, pair_symmetric
@@ -112,7 +112,7 @@ def compile_continuity(flags: Flags) -> Callable:
                     G_i = row_gradient(rows, i, DIM) if DIFFUSION == ANTUONO else (0.0, 0.0, 0.0)
                     V_fluid_i = rows[i, VOLUME] if DIFFUSION == ANTUONO else 0.0
                     for t in range(upper[i] if SYMMETRIC else offsets[i], offsets[i + 1]):
-                        j = neighbours[t]
+                        j = neighbours[unsigned(t)]
                         d0, d1, d2, r2 = separation(x, i, j, box, DIM, PX, PY, PZ)
                         if r2 >= support2:
                             continue

@@ -13,7 +13,7 @@ from numba import prange
 
 from sph.core.registry import CORRECTION_MIN_DET
 from sph.fast.flags import FASTMATH, Flags
-from sph.fast.geometry import separation
+from sph.fast.geometry import separation, unsigned
 from sph.fast.jit import loop
 from sph.fast.kernels import shape
 
@@ -124,7 +124,7 @@ def compile_density_gradient(flags: Flags) -> Callable:
             g = (0.0, 0.0, 0.0)
             if not is_wall[i]:
                 for t in range(offsets[i], offsets[i + 1]):
-                    j = neighbours[t]
+                    j = neighbours[unsigned(t)]
                     if is_wall[j]:
                         continue
                     d0, d1, d2, r2 = separation(x, i, j, box, DIM, PX, PY, PZ)

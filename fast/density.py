@@ -19,7 +19,7 @@ import numba
 from numba import prange
 
 from sph.fast.flags import FASTMATH, Flags
-from sph.fast.geometry import separation
+from sph.fast.geometry import separation, unsigned
 from sph.fast.jit import loop
 from sph.fast.kernels import shape
 from sph.fast.neighbours import chunks_of_colour, colours, pair_symmetric
@@ -52,7 +52,7 @@ def compile_density(flags: Flags) -> Callable:
                     m_i = m[i]
                     total = 0.0
                     for t in range(upper[i] if SYMMETRIC else offsets[i], offsets[i + 1]):
-                        j = neighbours[t]
+                        j = neighbours[unsigned(t)]
                         d0, d1, d2, r2 = separation(x, i, j, box, DIM, PX, PY, PZ)
                         if r2 < support2:
                             W_ij = shape(math.sqrt(r2) / h, KERNEL, DIM)[0] * norm

@@ -22,7 +22,7 @@ from sph.fast.continuity import DIFFUSION_SCALE, difference_velocity_free
 from sph.fast.correction import apply, gradient_pair, inverse, moments_pair, write_row
 from sph.fast.eos import hydrostatic_coefficients
 from sph.fast.flags import ARTIFICIAL, FASTMATH, LAPLACIAN, MORRIS, Flags
-from sph.fast.geometry import components, separation
+from sph.fast.geometry import components, separation, unsigned
 from sph.fast.jit import loop
 from sph.fast.kernels import shape
 from sph.fast.shifting import SUMS, shift_pair
@@ -243,7 +243,7 @@ def compile_forces(flags: Flags) -> Callable:
             V_i = P[i, VOLUME] if VOLUME >= 0 else 0.0  # read by the terms that have the column
             v_i = components(P, i, DIM, VEL)
             for t in range(offsets[i], offsets[i + 1]):
-                j = neighbours[t]
+                j = neighbours[unsigned(t)]
                 d0, d1, d2, r2 = separation(P, i, j, box, DIM, PX, PY, PZ)
                 if r2 >= support2:
                     continue

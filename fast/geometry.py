@@ -4,6 +4,16 @@ periodic axes). Shared by the neighbour list and every pass over pairs."""
 from __future__ import annotations
 
 import numba
+import numpy as np
+
+
+@numba.njit(cache=True, inline="always")
+def unsigned(k):
+    """A list position or particle index k (never negative) as an unsigned index. Numba tests every
+    signed index for a negative value (Python's wraparound), so each load at k would carry a test:
+    the list build at N = 1e6 0.87 of its time without them, the forces pass 0.93-0.94, the same bits
+    (docs/architecture.md, the fast engine's performance notes)."""
+    return np.uint64(k)
 
 
 @numba.njit(cache=True, inline="always")

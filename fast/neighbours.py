@@ -25,7 +25,7 @@ import numba
 from numba import prange
 
 from sph.fast.cells import cell_coords, n_pieces, neighbour_range
-from sph.fast.geometry import minimum_image, separation
+from sph.fast.geometry import minimum_image, separation, unsigned
 from sph.fast.jit import loop
 
 
@@ -49,7 +49,7 @@ def compile_list(dim: int, periodic: tuple[bool, bool, bool]):
             for k in range(PIECES):
                 lo, hi = neighbour_range(cx, cy, cz, k, start, cell_count, cell_periodic, DIM)
                 for j in range(lo, hi):
-                    hit = separation(x, i, j, box, DIM, PX, PY, PZ)[3] < reach2
+                    hit = separation(x, i, unsigned(j), box, DIM, PX, PY, PZ)[3] < reach2
                     found += hit
                     lower += hit & (j < i)
             counts[i] = found - 1
@@ -67,12 +67,12 @@ def compile_list(dim: int, periodic: tuple[bool, bool, bool]):
             for k in range(PIECES):
                 lo, hi = neighbour_range(cx, cy, cz, k, start, cell_count, cell_periodic, DIM)
                 for j in range(lo, hi):
-                    if j != i and separation(x, i, j, box, DIM, PX, PY, PZ)[3] < reach2:
+                    if j != i and separation(x, i, unsigned(j), box, DIM, PX, PY, PZ)[3] < reach2:
                         if j < i:
-                            neighbours[at_lower] = j
+                            neighbours[unsigned(at_lower)] = j
                             at_lower += 1
                         else:
-                            neighbours[at_upper] = j
+                            neighbours[unsigned(at_upper)] = j
                             at_upper += 1
                             top = max(top, j)
             highest[i] = top
@@ -84,7 +84,7 @@ def compile_list(dim: int, periodic: tuple[bool, bool, bool]):
         for i in prange(len(x)):
             found = 0
             for t in range(offsets[i], offsets[i + 1]):
-                found += separation(x, i, neighbours[t], box, DIM, PX, PY, PZ)[3] < reach2
+                found += separation(x, i, neighbours[unsigned(t)], box, DIM, PX, PY, PZ)[3] < reach2
             counts[i] = found
         return counts.sum()
 

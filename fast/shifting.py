@@ -16,7 +16,7 @@ from numba import prange
 
 from sph.core.registry import SHIFT_FULL, SHIFT_N, SHIFT_NONE, SHIFT_R
 from sph.fast.flags import FASTMATH, Flags
-from sph.fast.geometry import separation
+from sph.fast.geometry import separation, unsigned
 from sph.fast.jit import loop
 from sph.fast.kernels import shape
 
@@ -86,7 +86,7 @@ def compile_shift_sums(flags: Flags) -> Callable:
             if not is_wall[i]:
                 fill = m[i] * inv_rho0 * w_self
                 for t in range(offsets[i], offsets[i + 1]):
-                    j = neighbours[t]
+                    j = neighbours[unsigned(t)]
                     d0, d1, d2, r2 = separation(x, i, j, box, DIM, PX, PY, PZ)
                     if r2 >= support2:
                         continue

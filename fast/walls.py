@@ -12,7 +12,7 @@ from numba import prange
 
 from sph.fast.eos import tait_density
 from sph.fast.flags import Flags
-from sph.fast.geometry import components, separation
+from sph.fast.geometry import components, separation, unsigned
 from sph.fast.jit import loop
 from sph.fast.kernels import shape
 
@@ -50,7 +50,7 @@ def compile_walls(flags: Flags) -> Callable:
             u1 = 0.0
             u2 = 0.0
             for t in range(offsets[i], offsets[i + 1]):
-                j = neighbours[t]
+                j = neighbours[unsigned(t)]
                 if is_wall[j]:
                     continue
                 d0, d1, d2, r2 = separation(x, i, j, box, DIM, PX, PY, PZ)
