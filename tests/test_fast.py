@@ -266,6 +266,25 @@ def test_the_forces_pass_takes_the_diffusion_term_for_the_euler_schemes(config, 
     assert result.passed, result.as_dict()
 
 
+@pytest.mark.parametrize("u_max,terms", [(5e-5, 4), (1e-3, 6), (5e-3, 8), (4e-2, 0)])
+@pytest.mark.parametrize("integrator", ["leapfrog", "symplectic_euler"])
+def test_fourtakas_at_every_series_length_agrees_with_the_reference(u_max, terms, integrator):
+    """Fourtakas's hydrostatic step at each length the scene can compile (fast/flags.py: hydrostatic_terms,
+    here chosen through c0, u_max = gamma |g| support / c0^2), in the continuity pass (leapfrog) and in the
+    forces pass (the Euler schemes): the engines agree as for every configuration."""
+    from sph.fast.flags import hydrostatic_reach
+    table = _table(**next(c for c in CONFIGS if c.get("diffusion") == "fourtakas"))
+    table["time"]["integrator"] = integrator
+    support = sph.parse_scene(table).discretisation.support
+    table["effects"]["pressure"]["c0"] = math.sqrt(7.0 * 9.81 * support / u_max)
+    scene = sph.parse_scene(table)
+    engine = make_engine("fast", scene)
+    assert hydrostatic_reach(scene) == pytest.approx(u_max) and engine.flags.hydrostatic_terms == terms
+    assert engine.flags.diffusion_at_forces == (integrator != "leapfrog")
+    result = crosscheck(scene, _random_state(scene, 0.3, 0.2, 0.5, seed=5), steps=20)
+    assert result.passed, result.as_dict()
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("dim,kernel,formulation,periodic,viscosity,walls", [
     case for case in itertools.product((1, 2, 3), tuple(registry.KERNELS), tuple(registry.FORMULATIONS),
