@@ -194,9 +194,11 @@ def test_gradient_is_antisymmetric_and_radial(name, d, data):
     atol = 1e-12 * scale(k, 1)
     gnorm = np.linalg.norm(g_ij, axis=1)
     np.testing.assert_allclose(gnorm, np.abs(k.dWdr(r)), rtol=1e-12, atol=atol)
-    # Parallel to dx and pointing from i towards j (W' <= 0): g . dx = -|g| |dx|.
+    # Parallel to dx and pointing from i towards j (W' <= 0): g . dx = -|g| |dx|. Hypothesis draws separations
+    # down to 1e-163, where |g| |dx| falls below the smallest normal double and keeps no relative precision
+    # (5e-324 against -0.0 was drawn): below finfo.tiny the two sides are compared as zero.
     np.testing.assert_allclose(np.sum(g_ij * dx, axis=1), -gnorm * r,
-                               rtol=1e-12, atol=atol * np.max(r, initial=0))
+                               rtol=1e-12, atol=atol * np.max(r, initial=0) + np.finfo(float).tiny)
 
 
 def test_gradient_rejects_wrong_dimension():
