@@ -32,14 +32,24 @@ def tait_density(p, rho0, k, gamma, background):
 
 
 @numba.njit(cache=True, inline="always")
+def next_coefficient(c_n, inv_gamma, n, ratio):
+    """c_(n+1) from c_n: binom(a, n+1) = binom(a, n) (a - n) / (n + 1), times ratio = rho0 / k."""
+    return c_n * ((inv_gamma - n) / (n + 1) * ratio)
+
+
+@numba.njit(cache=True, inline="always")
 def hydrostatic_coefficients(rho0, k, inv_gamma):
-    """c_n = rho0 binom(1/gamma, n) (rho0 / k)^n, n = 1..SERIES_TERMS: rho^H(z) = sum_n c_n z^n, once per pass."""
-    c = [0.0] * SERIES_TERMS
-    term, ratio = rho0, rho0 / k if k > 0.0 else 0.0  # k = 0: a scene without pressure, no series read
-    for n in range(SERIES_TERMS):  # binom(a, n+1) = binom(a, n) (a - n) / (n + 1)
-        term *= (inv_gamma - n) / (n + 1) * ratio
-        c[n] = term
-    return (c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7])
+    """c_n = rho0 binom(1/gamma, n) (rho0 / k)^n, n = 1..SERIES_TERMS: rho^H(z) = sum_n c_n z^n, once per pass
+    (in registers: no allocation on a pass's call)."""
+    ratio = rho0 / k if k > 0.0 else 0.0  # k = 0: a scene without pressure, no series read
+    c1 = next_coefficient(rho0, inv_gamma, 0, ratio)
+    c2 = next_coefficient(c1, inv_gamma, 1, ratio)
+    c3 = next_coefficient(c2, inv_gamma, 2, ratio)
+    c4 = next_coefficient(c3, inv_gamma, 3, ratio)
+    c5 = next_coefficient(c4, inv_gamma, 4, ratio)
+    c6 = next_coefficient(c5, inv_gamma, 5, ratio)
+    c7 = next_coefficient(c6, inv_gamma, 6, ratio)
+    return (c1, c2, c3, c4, c5, c6, c7, next_coefficient(c7, inv_gamma, 7, ratio))
 
 
 assert SERIES_TERMS == 8, "hydrostatic_coefficients returns eight coefficients"

@@ -66,7 +66,7 @@ class Flags(NamedTuple):
     diffusion_at_forces: bool  # the density diffusion's velocity-free part taken by the forces pass (Antuono's
                                # gradients, Molteni's or Fourtakas's whole term): the Euler schemes take the density
                                # rate at the forces' positions and densities
-    hydrostatic_terms: int = 0  # Fourtakas's hydrostatic density step: its series terms, 0 the closed form
+    hydrostatic_terms: int      # Fourtakas's hydrostatic density step: its series terms, 0 the closed form
                                 # (0 for every other scene)
 
     @property
