@@ -100,7 +100,11 @@ def _compile_extremes(dim: int):
     passes them and whether it is finite, and writes the fluid's lowest and highest coordinates, max |v|,
     max |a| and max rho into ``out`` (9). While it reads the state it also copies x, v, a and the state's
     own rho into ``keep_*`` (empty arrays: no copy), the watchdog's spare copy, which becomes the last good
-    state if the state passes: the copy costs the loop its stores only."""
+    state if the state passes: the copy costs the loop its stores only.
+
+    The pass keeps the GIL (no ``nogil``): it takes microseconds, and releasing and taking back the GIL
+    around it (the writer thread may run in between) cost the hydrostatic column about a point of its
+    driver's share (10.0 -> 9.1 %, nine runs of each, alternating processes)."""
     import numba  # heavy: loaded (and the pass compiled or read from its cache) at the first check, not with the driver
     D = dim
 
@@ -147,7 +151,7 @@ def _compile_extremes(dim: int):
                   and (not has_rho or rho_max <= bounds[7]))
         return passed, finite
 
-    return numba.njit(cache=True, nogil=True)(extremes_pass)
+    return numba.njit(cache=True)(extremes_pass)
 
 
 compiled_extremes = lru_cache(maxsize=None)(_compile_extremes)  # one build per dimension
